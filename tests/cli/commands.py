@@ -2,7 +2,9 @@
 
 Part 1 of issue 12 covered walk, subject, motion and the simulator and QP
 benchmarks; part 2 the tuning commands (tune, demo, reproduce, bench tuners,
-bench tuning).  Every leaf command is covered; ``PART2`` is empty.
+bench tuning), then the hardware commands (leg run|check, bench leg),
+motion sweep-theta, pretrain and bench tuning-engines.  Every leaf command
+is covered; ``PART2`` is empty.
 """
 
 from __future__ import annotations
@@ -30,15 +32,24 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("reproduce",),
     ("bench", "tuners"),
     ("bench", "tuning"),
-)
-PART2: tuple[tuple[str, ...], ...] = (
-    ("leg", "run"), ("leg", "check"), ("bench", "leg"), ("motion", "sweep-theta"), ("pretrain",),
+    ("leg", "run"),
+    ("leg", "check"),
+    ("bench", "leg"),
+    ("motion", "sweep-theta"),
+    ("pretrain",),
     ("bench", "tuning-engines"),
 )
-"""Commands added on main after part 1 and not covered by issue 12 part 2."""
+PART2: tuple[tuple[str, ...], ...] = ()
+"""Commands not yet covered (none: a new command goes into ``COVERED`` with its fuzz strategies)."""
 
-#: the positional arguments a covered command needs (valid values; a bad one is fuzzed too)
-POSITIONAL: dict[tuple[str, ...], tuple[str, ...]] = {("reproduce",): ("fpi-table3",)}
+#: the arguments a covered command needs to get past its first check (valid values; a bad positional one is
+#: fuzzed too): a table name, or the leg to use
+POSITIONAL: dict[tuple[str, ...], tuple[str, ...]] = {
+    ("reproduce",): ("fpi-table3",),
+    ("leg", "run"): ("--virtual",),
+    ("leg", "check"): ("--virtual",),
+    ("pretrain",): ("--tuner", "fpi", "--out", "artefact.json"),
+}
 
 
 def command(path: tuple[str, ...]) -> Any:

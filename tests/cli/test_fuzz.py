@@ -159,6 +159,11 @@ def _output_dir(opt: str, path: tuple[str, ...]) -> st.SearchStrategy[Case]:
     elif path == ("demo",):
         cases += [Case((opt, "run"), dirs=("run/knee_profiles.png",)),
                   Case((opt, "run"), fifos=("run/convergence.png",))]
+    elif path == ("bench", "tuning-engines"):  # one run directory per engine
+        row = "run/fpi-batch-20-40-tutorial-mujoco-s0"
+        cases += [Case((opt, "run"), {f"{row}/config.json": b"{"}),
+                  Case((opt, "run"), {f"{row}/config.json": b'{"config": {"seed": 99}}'}),
+                  Case((opt, "run"), {f"{row}/trials": b""})]
     else:  # a table: one run directory per row
         row = "run/fpi-table3-tutorial-mujoco-s0/fpi-none" if opt == "--runs-dir" else "run/fpi-none"
         cases += [Case((opt, "run"), {f"{row}/config.json": b"{"}),
@@ -201,7 +206,7 @@ BY_OPTION: dict[str, Any] = {
     "--plot": lambda path: st.one_of(_output_file("--plot", ".png"), st.just(Case(("--plot", "fig.jpg"))))
     if path == ("tune",) else _output_file("--plot", ".png"),  # (walk --plot writes a PNG under any name)
     "--out": lambda path: (
-        _output_dir("--out", path) if path in (("tune",), ("demo",), ("reproduce",)) else st.one_of(
+        _output_dir("--out", path) if path in (("tune",), ("demo",), ("reproduce",), ("leg", "run")) else st.one_of(
             _output_file("--out", ".md"), st.just(Case(("--out", "B.md"), {"B.md": BINARY}))  # not text
         )
     ),
@@ -216,6 +221,16 @@ BY_OPTION: dict[str, Any] = {
     "--prior": lambda path: _file_cases("--prior", "p.json", [b"{}", BINARY]),
     "--export-osim": lambda path: _export_dir(),
     "--impedance": lambda path: _impedance(),
+    "--thetas": lambda path: st.one_of(
+        TEXT.filter(lambda s: any(_not_a_number(v) for v in s.split(","))),
+        st.sampled_from(["0", "-1", "1,nan", "inf", "1,,2", "100,-5"]),
+    ).map(lambda s: Case(("--thetas", s))),
+    "--data": lambda path: _file_cases("--data", "d.parquet", [BINARY, b"PAR1"]),
+    "--inject": lambda path: st.one_of(
+        TEXT.filter(lambda s: "@" not in s),
+        st.sampled_from(["nan-encoder@", "nan-encoder@soon", "nan-encoder@-1", "nan-encoder@nan", "bogus@1",
+                         "@1", "frozen-encoder@inf"]),
+    ).map(lambda s: Case(("--inject", s))),
     "--source": lambda path: _source(),
     "--q0": lambda path: _q0(),
     "--speed-scale": lambda path: st.one_of(

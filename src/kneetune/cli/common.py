@@ -17,6 +17,8 @@ EXIT_USAGE = 2
 #: the subject presets as CLI choices (the same names as ``kneetune.subjects.SUBJECT_NAMES``; a test checks it)
 SubjectName = Literal["tutorial", "adult"]
 SUBJECT_HELP = "Subject preset: tutorial (the papers' 1-kg walker) or adult (Winter's anthropometry)."
+MASS_HELP = "Adult body mass in kg (default 70)."
+HEIGHT_HELP = "Adult height in m (default 1.75)."
 
 
 class Interrupted(Exception):

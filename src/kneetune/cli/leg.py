@@ -5,13 +5,29 @@ from __future__ import annotations
 import dataclasses
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
-from kneetune.cli.common import fail, print_json, user_errors
+from kneetune.cli.common import (
+    HEIGHT_HELP,
+    MASS_HELP,
+    SUBJECT_HELP,
+    SubjectName,
+    fail,
+    output_dir,
+    output_file,
+    print_json,
+    user_errors,
+)
+from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.tuning.config import MAX_SEED, MAX_TRIALS
 
 EXIT_SIGINT = 130
+MAX_LEG_CYCLES = 10_000
+MAX_SAMPLES = 100_000
+FSMName = Literal["prosthesis", "two-foot"]  # hardware.direct.LegSettings.fsm
+LEG_TUNERS = ("fpi", "dhdp")
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -34,14 +50,18 @@ def _sdk() -> None:
 def leg_run(
     virtual: Annotated[bool, typer.Option("--virtual", help="the virtual leg (MuJoCo walker behind the SDK)")] = False,
     config: Annotated[Path | None, typer.Option(help="leg.toml of a real leg (see docs/hardware.md)")] = None,
-    subject: Annotated[str, typer.Option(help="virtual leg: subject preset (tutorial or adult)")] = "adult",
-    mass_kg: Annotated[float | None, typer.Option("--mass-kg", help="adult body mass [kg]")] = None,
-    height_m: Annotated[float | None, typer.Option("--height-m", help="adult height [m]")] = None,
-    tuner: Annotated[str, typer.Option(help="fpi or dhdp")] = "fpi",
-    max_cycles: Annotated[int, typer.Option("--max-cycles", help="measured gait cycles (updates) of the trial")] = 100,
-    seed: Annotated[int, typer.Option(help="run seed (trial seeds as in kneetune tune)")] = 0,
-    trial: Annotated[int, typer.Option(help="trial index within the run seed")] = 0,
-    fsm: Annotated[str, typer.Option(help="prosthesis (own load cell only) or two-foot")] = "prosthesis",
+    subject: Annotated[SubjectName, typer.Option(help="Virtual leg: " + SUBJECT_HELP)] = "adult",
+    mass_kg: Annotated[float | None, typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
+                                                  help=MASS_HELP)] = None,
+    height_m: Annotated[float | None, typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0],
+                                                   max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP)] = None,
+    tuner: Annotated[str, typer.Option(help="a registered tuner (the hardware path is tested with fpi and dhdp)")]
+    = "fpi",
+    max_cycles: Annotated[int, typer.Option("--max-cycles", min=1, max=MAX_LEG_CYCLES,
+                                            help="measured gait cycles (updates) of the trial")] = 100,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="run seed (trial seeds as in kneetune tune)")] = 0,
+    trial: Annotated[int, typer.Option(min=0, max=MAX_TRIALS - 1, help="trial index within the run seed")] = 0,
+    fsm: Annotated[FSMName, typer.Option(help="prosthesis (own load cell only) or two-foot")] = "prosthesis",
     inject: Annotated[str | None, typer.Option(help="FAULT@T_S: nan-encoder, frozen-encoder, tuner-stall, "
                                                     "sdk-error or control-stall at T_S seconds")] = None,
     fast: Annotated[bool, typer.Option("--fast", help="unpaced: as fast as the machine allows (no timing figures)")]
@@ -52,10 +72,16 @@ def leg_run(
     """Run a tuning trial through the whole hardware path: control, tuner and watchdog processes."""
     from kneetune.hardware.direct import LegSettings
     from kneetune.hardware.plant import FaultSpec
+    from kneetune.tuners import registry
     from kneetune.tuning.config import ExperimentConfig
 
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")
+    if tuner not in registry.names():
+        fail(f"unknown tuner {tuner!r}; registered: {', '.join(registry.names())}")
+    with user_errors():
+        fault = FaultSpec.parse(inject) if inject else None
+    output_dir(out, "--out")
     _sdk()
     if config is not None:
         with user_errors():
@@ -65,9 +91,6 @@ def leg_run(
         fail("tuning on a real leg is not enabled in this version: run `kneetune leg check --config` and the "
              "checklist in docs/hardware.md; the control path is exercised on the virtual leg")
     with user_errors():
-        if max_cycles < 1 or max_cycles > 10_000:
-            raise ValueError(f"--max-cycles {max_cycles} is outside [1, 10000]")
-        fault = FaultSpec.parse(inject) if inject else None
         cfg = ExperimentConfig(tuner=tuner, subject=subject, mass_kg=mass_kg, height_m=height_m, seed=seed)
         cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=max_cycles))
         settings = LegSettings(fsm=fsm)
@@ -94,16 +117,14 @@ def leg_run(
 def leg_check(
     virtual: Annotated[bool, typer.Option("--virtual", help="check the virtual leg's devices")] = False,
     config: Annotated[Path | None, typer.Option(help="leg.toml of a real leg")] = None,
-    subject: Annotated[str, typer.Option(help="virtual leg: subject preset")] = "adult",
-    samples: Annotated[int, typer.Option(help="reads per sensor")] = 30,
+    subject: Annotated[SubjectName, typer.Option(help="Virtual leg: " + SUBJECT_HELP)] = "adult",
+    samples: Annotated[int, typer.Option(min=1, max=MAX_SAMPLES, help="reads per sensor")] = 30,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Read every sensor and report units and signs before anything moves (nothing is commanded)."""
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")
     _sdk()
-    if samples < 1 or samples > 100_000:
-        fail(f"--samples {samples} is outside [1, 100000]")
     with user_errors():
         if virtual:
             from kneetune.hardware.check import check_virtual
@@ -136,13 +157,16 @@ def leg_check(
 
 def bench_leg(
     out: Annotated[Path, typer.Option(help="benchmarks file to update")] = Path("BENCHMARKS.md"),
-    subject: Annotated[str, typer.Option(help="subject preset")] = "adult",
-    seconds: Annotated[float, typer.Option(help="seconds of paced loop per timing row")] = 60.0,
-    trials: Annotated[int, typer.Option(help="FPI trials for the tuning comparison (0: skip)")] = 30,
-    max_cycles: Annotated[int, typer.Option("--max-cycles", help="measured cycles per trial")] = 500,
+    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "adult",
+    seconds: Annotated[float, typer.Option(min=1.0, max=3600.0, help="seconds of paced loop per timing row")] = 60.0,
+    trials: Annotated[int, typer.Option(min=0, max=MAX_TRIALS,
+                                        help="FPI trials for the tuning comparison (0: skip)")] = 30,
+    max_cycles: Annotated[int, typer.Option("--max-cycles", min=1, max=MAX_LEG_CYCLES,
+                                            help="measured cycles per trial")] = 500,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Loop rate and p99 with a tuner process, fault reactions, FPI virtual leg vs direct (BENCHMARKS.md 'leg')."""
+    output_file(out, "--out", readable=True)
     _sdk()
     from kneetune.hardware.bench import run_leg_benchmark
 

@@ -266,6 +266,7 @@ def sweep_theta(
 ) -> None:
     """RLC error ratio (last / first cycle) against Theta, knee and ankle; writes the figure."""
     _png(out, "--out")
+    values = _thetas(thetas)
     with user_errors(), _failures(), _quiet_stdout(as_json):
         from kneetune.kneeankle.figures import plot_theta_sweep
         from kneetune.kneeankle.generate import generate_motion
@@ -274,7 +275,6 @@ def sweep_theta(
         from kneetune.kneeankle.speed import default_profile
         from kneetune.kneeankle.theta_sweep import theta_sweep
 
-        values = _thetas(thetas)
         profile = default_profile()
         traj = DesiredTrajectory.from_motion(generate_motion(profile, "vpcdnn"), profile)
         sweep = theta_sweep(traj, values, cycles=cycles, params=RLCParams(psi=psi))

@@ -7,7 +7,19 @@ from typing import Annotated
 
 import typer
 
-from kneetune.cli.common import print_json, user_errors
+from kneetune.cli.common import (
+    HEIGHT_HELP,
+    MASS_HELP,
+    SUBJECT_HELP,
+    SubjectName,
+    fail,
+    output_file,
+    print_json,
+    user_errors,
+)
+from kneetune.sim.registry import BackendName
+from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.tuning.config import MAX_SEED
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -20,27 +32,31 @@ def pretrain(
     out: Annotated[Path, typer.Option(help="artefact to write (JSON): a policy, a prior, ...")],
     data: Annotated[list[Path] | None, typer.Option(help="offline dataset (Parquet); repeat for several")] = None,
     population: Annotated[int | None, typer.Option(min=1, max=10_000, help="simulated subjects of a prior")] = None,
-    seed: Annotated[int, typer.Option(min=0, help="seed")] = 0,
-    subject: Annotated[str, typer.Option(help="subject preset: tutorial or adult")] = "tutorial",
-    mass_kg: Annotated[float | None, typer.Option("--mass-kg", help="adult body mass in kg")] = None,
-    height_m: Annotated[float | None, typer.Option("--height-m", help="adult height in m")] = None,
-    backend: Annotated[str, typer.Option(help="mujoco or opensim")] = "mujoco",
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="seed")] = 0,
+    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    mass_kg: Annotated[float | None, typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
+                                                  help=MASS_HELP)] = None,
+    height_m: Annotated[float | None, typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0],
+                                                   max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP)] = None,
+    backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
     config: Annotated[Path | None, typer.Option(help="experiment config TOML (protocol, bounds, tuner table)")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Train a tuner before any online cycle (PICE's Algorithm 1 on offline data, a prior, ...)."""
-    from kneetune.cli.common import output_file
     from kneetune.tuners import registry
     from kneetune.tuners.registry import PretrainRequest
     from kneetune.tuning.config import ExperimentConfig, load_config
 
+    output_file(out, "--out")
+    for path in data or ():
+        if not path.is_file():
+            fail(f"--data {str(path)!r} is not a readable file (an offline dataset, Parquet)")
     with user_errors():
         spec = registry.get(tuner)
         if spec.pretrain is None:
             offered = [n for n in registry.names() if registry.get(n).pretrain is not None]
             raise ValueError(f"tuner {tuner!r} has no offline training; these do: {', '.join(offered) or 'none'}")
         base = load_config(config) if config else ExperimentConfig(tuner=tuner)
-        output_file(out, "--out")
         request = PretrainRequest(
             out=str(out), data_files=tuple(str(p) for p in data or ()), population=population, seed=seed,
             subject=subject, mass_kg=mass_kg, height_m=height_m, backend=backend, experiment=base,

@@ -20,6 +20,8 @@ from typing import Annotated, Any, Literal
 import typer
 
 from kneetune.cli.common import (
+    HEIGHT_HELP,
+    MASS_HELP,
     SUBJECT_HELP,
     Interrupted,
     SubjectName,
@@ -52,8 +54,6 @@ NOISE_HELP = "Noise condition of FPI Table III."
 EXECUTOR_HELP = "process: a local process pool; ray: one Ray task per trial (needs the ray extra)."
 ADDRESS_HELP = "Ray cluster address (with --executor ray; default: a local Ray started for the run)."
 BACKEND_HELP = "Physics engine."
-MASS_HELP = "Adult body mass in kg (default 70)."
-HEIGHT_HELP = "Adult height in m (default 1.75)."
 BENCH_OUT_HELP = "Benchmarks file to update (its other sections are kept)."
 
 
@@ -539,13 +539,18 @@ def bench_tuning_engines(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """The same tuning trials on MuJoCo and OpenSim, noise-free (BENCHMARKS.md 'tuning-engines')."""
-    from kneetune.tuning.bench import run_engine_tuning_check, write_engine_tuning_section
+    from kneetune.tuning.bench import engine_tuning_plan, run_engine_tuning_check, write_engine_tuning_section
+    from kneetune.tuning.experiment import check_experiment
 
+    _check_tuner(tuner)
     output_file(out, "--out", readable=True)
     output_dir(runs_dir, "--runs-dir")
+    engines = ("mujoco", "opensim")
     with user_errors():
         base = ExperimentConfig(tuner=tuner, subject=subject, trials=trials, workers=workers, seed=seed)
-    factories = {b: simulator_factory(b) for b in ("mujoco", "opensim")}
+        for _, (cfg, run_dir) in engine_tuning_plan(runs_dir, base, engines):
+            check_experiment(cfg, run_dir, "--runs-dir")
+    factories = {b: simulator_factory(b) for b in engines}
 
     def on_trial(tag: str, s: dict[str, Any]) -> None:
         if not json_out:

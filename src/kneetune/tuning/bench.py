@@ -174,6 +174,16 @@ def write_tuning_section(path: str | Path, docs: list[dict[str, Any]], command: 
 
 
 # -- the cross-engine check ----------------------------------------------------
+def engine_tuning_plan(runs_dir: str | Path, base: ExperimentConfig, backends: tuple[str, ...]
+                       ) -> list[tuple[str, tuple[ExperimentConfig, Path]]]:
+    """Per backend: the noise-free config and the run directory of :func:`run_engine_tuning_check`."""
+    out = []
+    for backend in backends:
+        cfg = dataclasses.replace(base, backend=backend, noise="none")
+        out.append((backend, (cfg, Path(runs_dir) / f"{cfg.label()}-{cfg.subject}-{backend}-s{cfg.seed}")))
+    return out
+
+
 def run_engine_tuning_check(
     factories: dict[str, SimulatorFactory],
     runs_dir: str | Path,
@@ -187,9 +197,9 @@ def run_engine_tuning_check(
     from kneetune.tuning.experiment import run_experiment
 
     out = []
+    plan = dict(engine_tuning_plan(runs_dir, base, tuple(factories)))
     for backend, factory in factories.items():
-        cfg = dataclasses.replace(base, backend=backend, noise="none")
-        run_dir = Path(runs_dir) / f"{cfg.label()}-{cfg.subject}-{backend}-s{cfg.seed}"
+        cfg, run_dir = plan[backend]
         tag = f"{backend} "
         cb = None if on_trial is None else (lambda s, t=tag: on_trial(t, s))
         summary = run_experiment(cfg, run_dir, factory, on_trial=cb)
