@@ -36,6 +36,19 @@ class Simulator(Protocol):
         ...
 
 
+class RendersImpedance(Protocol):
+    """A simulator whose device renders the commanded impedance only approximately (a leg).
+
+    :class:`~kneetune.tuning.env.TuningEnv` records what it reports beside
+    the impedance the tuner commanded (``TrialRecord.rendered_impedance``).
+    """
+
+    def rendered_impedance(self) -> NDArray[np.float64] | None:
+        """The (12,) impedance (phase order, K, B, theta_e; SI) the device rendered in the
+        last measured cycle of the last walk, each phase at its last tick; None before any."""
+        ...
+
+
 class Controller(Protocol):
     """Observation and time in, torque out (no clock, no simulator import)."""
 

@@ -98,6 +98,17 @@ def test_leg_trial_runs_the_protocol_with_two_cycles_per_update(adult):
     assert out.record is not None and out.stopped is None
     assert out.record.cycles_run == 6
     assert 11 <= out.walker.cycles_walked <= 13  # 2 per update (+ the warm-up)
+    # the record carries the impedance the device rendered beside the one commanded
+    rec = out.record
+    n = len(rec.impedance)
+    assert len(rec.rendered_impedance) == n
+    diff = np.abs(np.array(rec.rendered_impedance) - np.array(rec.impedance)).reshape(n, 4, 3)
+    assert np.all(diff[..., 0] <= 0.3975 / 2 + 1e-9) and np.all(diff[..., 1] <= 0.00318 / 2 + 1e-9)
+    assert np.any(diff[..., 0] > 0)
+    from kneetune.tuning.results import record_table
+
+    table = record_table(0, out.summary["seed"], rec)
+    assert table.column("K_rendered_STF").to_pylist() == [r[0] for r in rec.rendered_impedance]
 
 
 def test_noise_human_is_refused_on_a_leg():

@@ -169,6 +169,12 @@ class LegWalker:
     def subject(self) -> Subject:
         return self._subject
 
+    def rendered_impedance(self) -> Array | None:
+        """:class:`~kneetune.interfaces.RendersImpedance`: the last measured cycle's rendered impedance."""
+        if not self.rendered:
+            return None
+        return np.asarray(self.rendered[-1].rendered, dtype=np.float64).reshape(12).copy()
+
     def walk(
         self,
         impedance: Impedance,

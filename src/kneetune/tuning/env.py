@@ -225,6 +225,8 @@ class TuningEnv:
             "phase_converged_cycle": list(t.success.converged_cycle),
             "done": t.done,
         })
+        if rec.rendered_impedance:  # a leg: what the device rendered in the last measured update
+            info["rendered_impedance"] = rec.rendered_impedance[-1].copy()
         return x, info
 
     def _measure_update(self, t: _Trial, event: str) -> tuple[Array, bool]:
@@ -237,6 +239,11 @@ class TuningEnv:
         rec.cycles_run += n
         rec.cycle.append(rec.cycles_run)
         rec.impedance.append(imp.to_vector())
+        rendered = getattr(self.sim, "rendered_impedance", None)
+        if callable(rendered):
+            got = rendered()
+            rec.rendered_impedance.append(np.full(12, math.nan) if got is None or fell
+                                          else np.asarray(got, dtype=float))
         rec.event.append(event)
         rec.action.append(np.full((4, 3), math.nan))
         rec.cost.append(np.full(4, math.nan))

@@ -17,7 +17,8 @@ duration error is a fraction of the protocol's duration reference),
 ``x_peak_p, x_duration_p`` (observed scaled state), ``inside_p`` (inside the
 tolerance), ``reset_p`` (the phase was reset after this update), ``u_K_p,
 u_B_p, u_theta_e_p`` (scaled action taken after this update), ``cost_p``, and
-the impedance walked ``K_p, B_p, theta_e_rad_p``.
+the impedance walked ``K_p, B_p, theta_e_rad_p``; on a leg also the impedance
+the device rendered ``K_rendered_p, B_rendered_p, theta_e_rad_rendered_p``.
 """
 
 from __future__ import annotations
@@ -124,6 +125,12 @@ def record_table(index: int, seed: int, rec: TrialRecord) -> pa.Table:
         cols[f"K_{name}"] = im[:, m, 0]
         cols[f"B_{name}"] = im[:, m, 1]
         cols[f"theta_e_rad_{name}"] = im[:, m, 2]
+    if rec.rendered_impedance:  # a leg: what the device rendered (absent on the simulators)
+        ri = np.array(rec.rendered_impedance).reshape(n, 4, 3)
+        for m, name in enumerate(PHASE_NAMES):
+            cols[f"K_rendered_{name}"] = ri[:, m, 0]
+            cols[f"B_rendered_{name}"] = ri[:, m, 1]
+            cols[f"theta_e_rad_rendered_{name}"] = ri[:, m, 2]
     return pa.table(cols)
 
 
