@@ -28,7 +28,8 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["walk", "--cycle", "3"], "no such option --cycle (did you mean --cycles?)"),
         (["walk", "extra"], "unexpected argument 'extra' for kneetune walk"),
         (["nosuch"],
-         "no such command 'nosuch'; kneetune has bench, demo, leg, motion, pretrain, reproduce, subject, track, tune, walk"),
+         "no such command 'nosuch'; kneetune has bench, demo, leg, motion, pretrain, reproduce, subject, track, "
+         "tune, walk"),
         (["bench", "nosuch"], "no such command 'nosuch'; kneetune bench has all, continuous, engines, leg, qp"),
         (["--bogus"], "no such option --bogus; kneetune accepts --version"),
         (["subject", "search", "--generations", "0"], "--generations 0 is outside [1, 1000]"),
@@ -55,7 +56,9 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["tune", "--plot-trial", "2"], "--plot-trial applies with --plot only"),
         (["tune", "--trials", "2", "--plot", "f.png", "--plot-trial", "2"], "--plot-trial 2 must be in [0, 1]"),
         (["demo", "--trial", "-1"], "--trial -1 is outside [0, 99999]"),
-        (["reproduce"], "missing TABLE: one of fpi-table2, fpi-table3, fpi-table4, dhdp-table3, dhdp-table3-episodic (see kneetune reproduce --help)"),
+        (["reproduce"],
+         "missing TABLE: one of fpi-table2, fpi-table3, fpi-table4, dhdp-table3, dhdp-table3-episodic "
+         "(see kneetune reproduce --help)"),
         (["reproduce", "fpi-table9"], "TABLE 'fpi-table9' is not one of fpi-table2, fpi-table3, fpi-table4"),
         (["reproduce", "fpi-table2", "x"],
          "unexpected argument 'x' for kneetune reproduce, which takes TABLE and options"),
