@@ -38,6 +38,8 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("motion", "sweep-theta"),
     ("pretrain",),
     ("bench", "tuning-engines"),
+    ("track",),
+    ("bench", "continuous"),
 )
 PART2: tuple[tuple[str, ...], ...] = ()
 """Commands not yet covered (none: a new command goes into ``COVERED`` with its fuzz strategies)."""

@@ -41,7 +41,8 @@ from kneetune.tuning.protocol import ProtocolConfig
 NoiseName = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10", "human"]  # tuning.noise.NOISE_PRESETS
 ExecutorName = Literal["process", "ray"]  # tuning.config.EXECUTORS
 FPIMode = Literal["batch", "incremental"]  # tuners.fpi.MODES
-TableName = Literal["fpi-table2", "fpi-table3", "fpi-table4"]  # tuning.reproduce.TABLES
+TableName = Literal[  # tuning.reproduce.TABLES
+    "fpi-table2", "fpi-table3", "fpi-table4", "dhdp-table3", "dhdp-table3-episodic"]
 
 _DEFAULT = ExperimentConfig()
 _MAX_CYCLES = 100_000

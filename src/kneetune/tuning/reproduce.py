@@ -17,7 +17,10 @@ Tables (``TABLES``):
 * ``fpi-table2``: FPI batch mode, fixed and adaptive batch sizes;
 * ``fpi-table4``: FPI incremental mode, ER, PER and PER with a supplemental
   value trained, as in the paper, by one batch-mode trial ((A)(A)(A)(A),
-  N_b = 20).
+  N_b = 20);
+* ``dhdp-table3`` (and ``dhdp-table3-episodic``): the dHDP paper's tracking
+  scenarios, training and testing, every registered tuner
+  (:mod:`kneetune.tuning.track_table`).
 """
 
 from __future__ import annotations
@@ -157,7 +160,9 @@ def fpi_table4_rows(supplemental_file: str) -> list[Row]:
     ]
 
 
-TABLES = ("fpi-table2", "fpi-table3", "fpi-table4")
+#: the tracking tables (the dHDP paper's Table III, :mod:`kneetune.tuning.track_table`)
+TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
+TABLES = ("fpi-table2", "fpi-table3", "fpi-table4", *TRACK_TABLES)
 
 
 def row_result(row: Row, summary: dict[str, Any]) -> dict[str, Any]:
@@ -198,8 +203,8 @@ class PlannedRun:
 
 def table_rows(table: str, supplemental_file: str = "") -> list[Row]:
     """The rows of ``table`` (``supplemental_file``: FPI Table IV's supplemental value)."""
-    if table not in TABLES:
-        raise ValueError(f"table {table!r} is not one of {', '.join(TABLES)}")
+    if table not in TABLES or table in TRACK_TABLES:
+        raise ValueError(f"table {table!r} is not one of {', '.join(t for t in TABLES if t not in TRACK_TABLES)}")
     if table == "fpi-table3":
         return fpi_table3_rows()
     if table == "fpi-table2":
@@ -228,6 +233,10 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
     and inputs; returns the number of trials the table holds in all."""
     out = Path(out_dir)
     check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
+    if table in TRACK_TABLES:
+        from kneetune.tuning.track_table import check_track_table
+
+        return check_track_table(table, base, out, what)
     total = 0
     for run in plan_table(table, base, out):
         if not run.needs_table_input or Path(run.config.settings("fpi").supplemental_file or "").exists():
@@ -239,6 +248,10 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
 
 def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path) -> int:
     """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
+    if table in TRACK_TABLES:
+        from kneetune.tuning.track_table import track_table_finished
+
+        return track_table_finished(out_dir)
     return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir))
 
 
@@ -272,6 +285,11 @@ def run_table(
     """
     out = Path(out_dir)
     total = check_table(table, base, out)
+    if table in TRACK_TABLES:
+        # the tracking tables walk continuously: a dispatched module with its own simulators
+        from kneetune.tuning.track_table import run_track_table
+
+        return run_track_table(table, base, out, on_trial=on_trial, on_progress=on_progress, total=total)
     results = []
     before = 0
     for run in plan_table(table, base, out):

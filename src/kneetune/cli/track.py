@@ -1,0 +1,172 @@
+"""``kneetune track`` (the dHDP paper's tracking scenarios) and ``kneetune bench continuous``: parsing only."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import typer
+
+from kneetune.cli.common import SUBJECT_HELP, SubjectName, fail, output_dir, output_file, print_json, user_errors
+from kneetune.sim.registry import BackendName
+from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS
+
+SCENARIO_HELP = "level: a fixed intact impedance; terrain: 5 random intact profiles, a switch every 20 cycles; pace."
+WALK_HELP = "continuous: the walker keeps walking; episodic: each update from the nominal heel strike."
+TUNER_HELP = "A registered tuner (fpi, dhdp, oracle: a reference, ...)."
+MASS_HELP = "Adult body mass in kg (default 70)."
+HEIGHT_HELP = "Adult height in m (default 1.75)."
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    app.command("track")(track)
+    bench_app.command("continuous")(bench_continuous)
+
+
+def continuous_factory(backend: str) -> Any:
+    """A picklable ``(subject, episodic=...) -> ContinuousSimulator`` for ``backend``."""
+    from functools import partial
+
+    from kneetune.sim.continuous import make_continuous_simulator
+    from kneetune.sim.registry import BACKENDS, require_backend
+
+    if backend not in BACKENDS:
+        fail(f"--backend {backend!r} is not one of {', '.join(BACKENDS)}")
+    with user_errors():
+        require_backend(backend)
+    return partial(make_continuous_simulator, backend)
+
+
+def parse_paces(text: str | None) -> tuple[int, ...] | None:
+    """``100,112,100,88`` -> (100, 112, 100, 88); ValueError naming the bad entry."""
+    if text is None:
+        return None
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            out.append(int(part))
+        except ValueError:
+            raise ValueError(f"--pace-sequence entry {part!r} is not an integer percentage (e.g. 100,112,100,88)")\
+                from None
+    return tuple(out)
+
+
+ScenarioName = Literal["level", "terrain", "pace"]  # tuning.tracking.Scenario
+WalkName = Literal["continuous", "episodic"]  # tuning.tracking.WALKS
+TrackNoise = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10"]  # tuning.noise.NOISE_PRESETS - human
+
+
+def track(
+    scenario: Annotated[ScenarioName, typer.Option(help=SCENARIO_HELP)] = "level",
+    tuner: Annotated[str, typer.Option(help=TUNER_HELP)] = "dhdp",
+    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    mass_kg: Annotated[float | None, typer.Option(
+        "--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1], help=MASS_HELP,
+        show_default=False)] = None,
+    height_m: Annotated[float | None, typer.Option(
+        "--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP,
+        show_default=False)] = None,
+    backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
+    trials: Annotated[int, typer.Option(min=1, max=MAX_TRIALS,
+                                        help="Trials (testing stage: per trained policy).")] = 30,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="Run seed (trial seeds, pool and policy choice derive from it).")] = 0,
+    pace_sequence: Annotated[str | None, typer.Option(
+        "--pace-sequence", help="Paces in % (default 100,112,100,88 to train, 100,80,100,120 to test).",
+        show_default=False)] = None,
+    policies: Annotated[Path | None, typer.Option(
+        help="A training run's directory: the testing stage, every trial from a trained policy.",
+        show_default=False)] = None,
+    walk: Annotated[WalkName, typer.Option(help=WALK_HELP)] = "continuous",
+    max_cycles: Annotated[int | None, typer.Option("--max-cycles", min=1, max=100_000,
+                                                   help="Gait cycles per trial (default 500).",
+                                                   show_default=False)] = None,
+    noise: Annotated[TrackNoise | None, typer.Option(help="Noise condition (default none).",
+                                                     show_default=False)] = None,
+    workers: Annotated[int, typer.Option(min=1, max=MAX_WORKERS, help="Parallel trials.")] = 1,
+    config: Annotated[Path | None, typer.Option(help="Experiment config TOML (options override it).",
+                                                show_default=False)] = None,
+    out: Annotated[Path | None, typer.Option(help="Output directory (resumes finished trials).",
+                                             show_default=False)] = None,
+    plot: Annotated[Path | None, typer.Option(help="PNG: a trial's intact and prosthetic profiles, errors.",
+                                              show_default=False)] = None,
+    plot_trial: Annotated[int, typer.Option("--plot-trial", min=0, help="Which trial --plot draws.")] = 0,
+    json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
+) -> None:
+    """Track the intact knee (dHDP paper): N trials of a tuner in a scenario, continuous walking."""
+    from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
+    from kneetune.tuning.track_plot import plot_tracking_trial
+    from kneetune.tuning.track_run import run_tracking
+    from kneetune.tuning.tracking import TrackingConfig
+
+    output_file(plot, "--plot")
+    output_dir(out, "--out", files=("config.json", "summary.json"))
+    with user_errors():
+        cfg = load_config(config) if config else ExperimentConfig()
+        cfg = with_overrides(cfg, tuner=tuner, subject=subject, mass_kg=mass_kg, height_m=height_m,
+                             backend=backend, trials=trials, seed=seed, workers=workers, noise=noise,
+                             protocol__max_cycles=max_cycles)
+        if cfg.noise == "human":
+            raise ValueError("noise 'human' (from --config) has no meaning in a continuous walk")
+        tc = TrackingConfig(scenario=scenario, stage="test" if policies is not None else "train",
+                            pace_sequence=parse_paces(pace_sequence), walk=walk)
+        if pace_sequence is not None and tc.scenario != "pace":
+            raise ValueError("--pace-sequence applies to --scenario pace only")
+        if policies is not None and not policies.is_dir():
+            raise ValueError(f"--policies {str(policies)!r} is not a directory (a training run of kneetune track)")
+        factory = continuous_factory(cfg.backend)
+        out_dir = out or Path("runs") / "track" / (
+            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-s{cfg.seed}")
+
+        def on_trial(s: dict[str, Any]) -> None:
+            if not json_out:
+                st = s["tuning_steps"]
+                print(f"trial {s['trial']:3d}: {'tracked' if s['success'] else 'failed '} "
+                      f"steps {f'{st:.1f}' if st is not None else '-':>6} cycles {s['cycles_run']:4d} "
+                      f"resets {s['resets']:3d} falls {s['walker_falls']}", file=sys.stderr)
+
+        summary = run_tracking(cfg, tc, out_dir, factory, policies_dir=policies, on_trial=on_trial)
+        if plot is not None:
+            if plot_trial >= summary["trials"]:
+                raise ValueError(f"--plot-trial {plot_trial} must be in [0, {summary['trials'] - 1}]")
+            plot_tracking_trial(out_dir, plot_trial, plot)
+    summary.pop("run_dir", None)
+    if json_out:
+        print_json(summary)
+        return
+    m, s = summary["tuning_steps_mean"], summary["tuning_steps_std"]
+    print(
+        f"{summary['tuner']} tracking ({summary['scenario']}, {summary['stage']}) on {summary['subject']} "
+        f"({summary['backend']}, {tc.walk}): success {100 * summary['success_rate']:.0f} % of {summary['trials']}, "
+        "tuning steps " + (f"{m:.1f} +- {s:.1f}" if m is not None and s is not None else "-")
+        + f"; results in {out_dir}" + (f"; figure {plot}" if plot else "")
+    )
+
+
+def bench_continuous(
+    subject: Annotated[Literal["tutorial", "adult", "all"], typer.Option(help="Subject preset, or both.")] = "all",
+    backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
+    cycles: Annotated[int, typer.Option(min=10, max=100_000,
+                                        help="Gait cycles walked at the nominal impedance.")] = 500,
+    out: Annotated[Path, typer.Option(help="Benchmarks file to update (its other sections are kept).")] = Path(
+        "BENCHMARKS.md"),
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Continuous walking at the nominal impedance: falls and drift of every feature (BENCHMARKS.md)."""
+    from kneetune.bench.continuous import drift, write_drift_section
+
+    output_file(out, "--out", readable=True)
+    with user_errors():
+        continuous_factory(backend)
+        names = ("tutorial", "adult") if subject == "all" else (subject,)
+        rows = [drift(name, backend, cycles) for name in names]
+    write_drift_section(out, rows, f"kneetune bench continuous --subject {subject} --backend {backend} "
+                                   f"--cycles {cycles}")
+    if json_out:
+        print_json({"rows": [r.to_dict() for r in rows]})
+        return
+    for r in rows:
+        print(r.describe())
