@@ -159,6 +159,10 @@ def _output_dir(opt: str, path: tuple[str, ...]) -> st.SearchStrategy[Case]:
     elif path == ("demo",):
         cases += [Case((opt, "run"), dirs=("run/knee_profiles.png",)),
                   Case((opt, "run"), fifos=("run/convergence.png",))]
+    elif path == ("track",):
+        cases += [Case((opt, "run"), {"run/config.json": b"{"}),
+                  Case((opt, "run"), {"run/config.json": b'{"config": {"seed": 99}}'}),
+                  Case((opt, "run"), {"run/trials": b""})]
     elif path == ("bench", "tuning-engines"):  # one run directory per engine
         row = "run/fpi-batch-20-40-tutorial-mujoco-s0"
         cases += [Case((opt, "run"), {f"{row}/config.json": b"{"}),
@@ -206,7 +210,8 @@ BY_OPTION: dict[str, Any] = {
     "--plot": lambda path: st.one_of(_output_file("--plot", ".png"), st.just(Case(("--plot", "fig.jpg"))))
     if path == ("tune",) else _output_file("--plot", ".png"),  # (walk --plot writes a PNG under any name)
     "--out": lambda path: (
-        _output_dir("--out", path) if path in (("tune",), ("demo",), ("reproduce",), ("leg", "run")) else st.one_of(
+        _output_dir("--out", path) if path in (("tune",), ("demo",), ("reproduce",), ("leg", "run"), ("track",))
+        else st.one_of(
             _output_file("--out", ".md"), st.just(Case(("--out", "B.md"), {"B.md": BINARY}))  # not text
         )
     ),
@@ -226,6 +231,15 @@ BY_OPTION: dict[str, Any] = {
         st.sampled_from(["0", "-1", "1,nan", "inf", "1,,2", "100,-5"]),
     ).map(lambda s: Case(("--thetas", s))),
     "--data": lambda path: _file_cases("--data", "d.parquet", [BINARY, b"PAR1"]),
+    "--pace-sequence": lambda path: st.one_of(
+        TEXT.filter(lambda s: any(_not_a_number(v) for v in s.split(","))),
+        st.sampled_from(["0", "49", "151", "100,nan", "100,,88", "100,inf", "-100"]),
+    ).map(lambda s: Case(("--scenario", "pace", "--pace-sequence", s))),
+    "--policies": lambda path: st.sampled_from([
+        Case(("--policies", "missing-run")), Case(("--policies", "afile"), {"afile": b""}),
+        Case(("--policies", "empty"), dirs=("empty",)),  # a directory without a training run
+        Case(("--policies", "run"), {"run/summary.json": b"{"}),
+    ]),
     "--inject": lambda path: st.one_of(
         TEXT.filter(lambda s: "@" not in s),
         st.sampled_from(["nan-encoder@", "nan-encoder@soon", "nan-encoder@-1", "nan-encoder@nan", "bogus@1",
