@@ -82,6 +82,15 @@ def invoke_quick(args: Sequence[str], cwd: Path) -> Run:
     return Run(code, out.getvalue(), err.getvalue() + _warning_lines(caught), exc)
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` of a child that is sent Ctrl-C: a child started from a background job
+    inherits SIGINT ignored, and Python then keeps ignoring it; restore the default so that
+    Python installs its KeyboardInterrupt handler as it does in a terminal."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def process_env() -> dict[str, str]:
     """The environment for a CLI process that imports this kneetune from any folder."""
     src = str(Path(kneetune.__file__).resolve().parents[1])
@@ -124,7 +133,8 @@ class WorkStarted(Exception):
 
 @pytest.fixture
 def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make the start of any real work (a walk, a QP solve) raise :class:`WorkStarted`."""
+    """Make the start of any real work (a walk, a QP solve, an experiment's simulator, the tuner
+    timing) raise :class:`WorkStarted`."""
     from kneetune.kneeankle.solvers import LibrarySolver, QuadprogDirect
     from kneetune.kneeankle.vpcdnn import VPCDNNSolver
     from kneetune.sim.runner import WalkingSimulator
@@ -135,3 +145,8 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(WalkingSimulator, "walk", refuse)
     for cls in (VPCDNNSolver, QuadprogDirect, LibrarySolver):
         monkeypatch.setattr(cls, "solve", refuse)
+    # the tuning commands: building the simulator of an experiment, timing the tuners
+    from kneetune.tuning import bench, experiment
+
+    monkeypatch.setattr(experiment, "build_simulator", refuse)
+    monkeypatch.setattr(bench, "time_tuners", refuse)

@@ -70,8 +70,10 @@ Other safeguards, documented deviations from the paper:
 
 * ``curvature_floor``: the true Q-function is at least the stage cost, whose
   u-Hessian is ``2 R_u``, so a fitted ``H`` is raised to ``H >= 2 R_u`` before
-  the improvement; with no floor an indefinite ``H`` skips the improvement
-  (counted in ``stats``).
+  the improvement.  ``"auto"`` (the default) takes ``diag(R_u)`` of the
+  experiment's stage cost (:meth:`FPIConfig.resolve`, called by the builder);
+  three numbers are used as given; ``"none"`` (None) sets no floor, and an
+  indefinite ``H`` then skips the improvement (counted in ``stats``).
 * ``action_bound``: the policy applied is clipped to ``|u_i| <= bound`` (the
   protocol's bounded actions); the evaluation uses the unclipped linear
   policy, whose Q is quadratic (clipping it there breaks the convergence
@@ -86,22 +88,39 @@ All quantities are in the scaled units of :mod:`kneetune.tuners`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from kneetune.phases import PHASE_NAMES
 from kneetune.tuners.base import PerPhaseTuner, Tuner
 from kneetune.tuners.basis import LinearStateFeatures, QBasis, make_q_basis, min_over_box
-from kneetune.tuners.registry import BuildContext, TunerSpec
+from kneetune.tuners.registry import BuildContext, TunerSpec, check_flag, check_integer, check_number
+
+if TYPE_CHECKING:
+    from kneetune.tuning.cost import StageCost
 
 Array = NDArray[np.float64]
 
 MODES = ("batch", "incremental")
 INITIAL_POLICIES = ("zero", "random", "gain")
 Q_BASES = ("quadratic", "knee15")
+#: the words ``curvature_floor`` accepts besides three numbers
+CURVATURE_FLOOR_WORDS = ("auto", "none")
+#: the FPI paper's stage-cost action weights R_u (Section V-A); a learner built on its own
+#: resolves ``curvature_floor = "auto"`` with them
+PAPER_R_U = (0.1, 0.2, 0.1)
+
+
+def _number(where: str, value: Any) -> float:
+    return check_number(where, value)
+
+
+def _in_range(where: str, value: Any, low: float, high: float, *, low_open: bool = False,
+              high_open: bool = False) -> None:
+    check_number(where, value, low, high, low_open=low_open, high_open=high_open)
 
 
 @dataclass(frozen=True)
@@ -116,12 +135,16 @@ class SupplementalValue:
     weights: tuple[float, ...]
     action_bound: float = 1.0
 
+    def __post_init__(self) -> None:
+        size = make_q_basis(self.basis).size  # ValueError naming the known bases
+        if len(self.weights) != size:
+            raise ValueError(f"supplemental value has {len(self.weights)} weights, basis {self.basis} needs {size}")
+        for i, w in enumerate(self.weights):
+            _number(f"supplemental weight [{i}]", w)
+        _in_range("supplemental action_bound", self.action_bound, 0.0, 1e6, low_open=True)
+
     def __call__(self, x: Array) -> Array:
         basis = make_q_basis(self.basis)
-        if len(self.weights) != basis.size:
-            raise ValueError(
-                f"supplemental value has {len(self.weights)} weights, basis {self.basis} needs {basis.size}"
-            )
         _, v = min_over_box(basis, np.asarray(self.weights), x, self.action_bound)
         return np.maximum(v, 0.0)
 
@@ -133,15 +156,23 @@ class SupplementalValue:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SupplementalValue:
-        try:
-            return cls(
-                str(data["basis"]),
-                tuple(float(w) for w in data["weights"]),
-                float(data.get("action_bound", 1.0)),
-            )
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"supplemental value needs 'basis' and 'weights' ({exc})") from None
+    def from_dict(cls, data: Any) -> SupplementalValue:
+        """From :meth:`to_dict`'s mapping; ValueError for a missing or unknown key or a value that is
+        not a number (a weight given as text is refused, not converted)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"a phase value must be an object with basis, weights, action_bound, got {data!r}")
+        unknown = sorted(set(data) - {"basis", "weights", "action_bound"})
+        if unknown:
+            raise ValueError(f"unknown key {unknown[0]!r}; allowed: basis, weights, action_bound")
+        if "basis" not in data or "weights" not in data:
+            raise ValueError("a phase value needs 'basis' and 'weights'")
+        basis, weights = data["basis"], data["weights"]
+        if not isinstance(basis, str):
+            raise ValueError(f"basis = {basis!r} must be a string")
+        if not isinstance(weights, list):
+            raise ValueError(f"weights = {weights!r} must be a list of numbers")
+        values = tuple(_number(f"weight [{i}]", w) for i, w in enumerate(weights))
+        return cls(basis, values, _number("action_bound", data.get("action_bound", 1.0)))
 
 
 @dataclass(frozen=True)
@@ -213,9 +244,12 @@ class FPIConfig:
     action_bound: float | None = 1.0
     """Clip of the policy output (scaled units); None for no clip.  The policy
     evaluated in eq. (23) is the linear policy, without the clip."""
-    curvature_floor: tuple[float, ...] | None = (0.1, 0.2, 0.1)
-    """Lower bound diag(R_u) of the u-curvature (H >= 2 R_u); None: skip the
-    improvement when H is indefinite."""
+    curvature_floor: tuple[float, ...] | str | None = "auto"
+    """Lower bound ``f`` of the u-curvature, ``H >= 2 diag(f)`` (K, B, theta_e):
+    ``"auto"``: the stage cost's ``R_u`` (the true Q is at least U, whose u-Hessian
+    is ``2 R_u``), resolved when the tuner is built; three positive numbers: that
+    floor, whatever the stage cost; ``"none"`` (or None): no floor, an indefinite
+    ``H`` skips the improvement."""
     curvature_floor_scale: float = 1.0
     """Multiplier of the curvature floor (1: H >= 2 R_u; larger values give
     gentler policies, a trust region on the improvement; not in the paper)."""
@@ -241,52 +275,68 @@ class FPIConfig:
             parts.append("supp")
         return "fpi-" + "-".join(parts)
 
+    def resolve(self, r_u: tuple[float, ...]) -> FPIConfig:
+        """This config with ``curvature_floor = "auto"`` replaced by the stage cost's ``R_u``
+        (what the learners use, and what a run records as its identity)."""
+        if self.curvature_floor != "auto":
+            return self
+        return replace(self, curvature_floor=tuple(float(v) for v in r_u))
+
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"FPI mode {self.mode!r} is not one of {', '.join(MODES)}")
         for name in ("batch_size", "batch_size_max", "buffer_max", "adaptive_test_cycles"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"FPI {name} = {v!r} must be an integer >= 1")
-        steps = self.policy_steps
-        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
-            raise ValueError(f"FPI policy_steps = {steps!r} must be an integer >= 1 or None")
-        if self.batch_increment < 0:
-            raise ValueError(f"FPI batch_increment = {self.batch_increment} must be >= 0")
+            check_integer(f"FPI {name}", getattr(self, name), 1)
+        if self.policy_steps is not None:
+            check_integer("FPI policy_steps", self.policy_steps, 1, 10**9)
+        check_integer("FPI batch_increment", self.batch_increment, 0)
+        for name in ("adaptive", "prioritized", "restart_on_indefinite"):
+            check_flag(f"FPI {name}", getattr(self, name))
         if self.batch_size_max < self.batch_size:
             raise ValueError(f"FPI batch_size_max = {self.batch_size_max} is below batch_size = {self.batch_size}")
         if self.buffer_max < self.batch_size_max:
             raise ValueError(f"FPI buffer_max = {self.buffer_max} is below batch_size_max = {self.batch_size_max}")
-        if not 0.0 < self.policy_lr < 1.0:
-            raise ValueError(f"FPI policy_lr = {self.policy_lr} must be in (0, 1)")
-        if not 0.0 <= self.supplemental_decay < 1.0:
-            raise ValueError(f"FPI supplemental_decay = {self.supplemental_decay} must be in [0, 1)")
-        if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"FPI discount = {self.discount} must be in (0, 1]")
-        if self.initial_discount is not None and not 0.0 < self.initial_discount <= 1.0:
-            raise ValueError(f"FPI initial_discount = {self.initial_discount} must be in (0, 1] or None")
+        _in_range("FPI policy_lr", self.policy_lr, 0.0, 1.0, low_open=True, high_open=True)
+        _in_range("FPI supplemental_decay", self.supplemental_decay, 0.0, 1.0, high_open=True)
+        _in_range("FPI discount", self.discount, 0.0, 1.0, low_open=True)
+        if self.initial_discount is not None:
+            _in_range("FPI initial_discount", self.initial_discount, 0.0, 1.0, low_open=True)
         if self.initial_policy not in INITIAL_POLICIES:
             raise ValueError(f"FPI initial_policy {self.initial_policy!r} is not one of {', '.join(INITIAL_POLICIES)}")
-        if self.initial_policy == "gain":
-            if self.initial_gain is None or len(self.initial_gain) != 6:
-                raise ValueError(
-                    f"FPI initial_policy = 'gain' needs initial_gain of 6 numbers (G, 3 x 2 row-major), "
-                    f"got {self.initial_gain!r}"
-                )
-            if not all(math.isfinite(g) for g in self.initial_gain):
-                raise ValueError(f"FPI initial_gain = {self.initial_gain} must be finite")
-        for name in ("exploration_sd", "initial_policy_sd"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"FPI {name} = {v} must be >= 0")
-        if not (math.isfinite(self.curvature_floor_scale) and self.curvature_floor_scale > 0):
-            raise ValueError(f"FPI curvature_floor_scale = {self.curvature_floor_scale} must be > 0")
-        if self.exploration_state_scale is not None and not self.exploration_state_scale > 0:
-            raise ValueError(f"FPI exploration_state_scale = {self.exploration_state_scale} must be > 0 or None")
-        if self.action_bound is not None and not self.action_bound > 0:
-            raise ValueError(f"FPI action_bound = {self.action_bound} must be > 0 or None")
+        if self.initial_policy == "gain" and (self.initial_gain is None or len(self.initial_gain) != 6):
+            raise ValueError(
+                f"FPI initial_policy = 'gain' needs initial_gain of 6 numbers (G, 3 x 2 row-major), "
+                f"got {self.initial_gain!r}"
+            )
+        for i, g in enumerate(self.initial_gain or ()):
+            _in_range(f"FPI initial_gain[{i}]", g, -1e6, 1e6)
+        # scaled units: an action of 1 is the largest step, so a larger sd only saturates the clip
+        _in_range("FPI exploration_sd", self.exploration_sd, 0.0, 1.0)
+        _in_range("FPI initial_policy_sd", self.initial_policy_sd, 0.0, 10.0)
+        _in_range("FPI curvature_floor_scale", self.curvature_floor_scale, 0.0, 1e6, low_open=True)
+        _in_range("FPI rank_rtol", self.rank_rtol, 0.0, 1.0, high_open=True)
+        if self.exploration_state_scale is not None:
+            _in_range("FPI exploration_state_scale", self.exploration_state_scale, 0.0, 1e6, low_open=True)
+        if self.action_bound is not None:
+            _in_range("FPI action_bound", self.action_bound, 0.0, 1e6, low_open=True)
+        floor = self.curvature_floor
+        if isinstance(floor, str):
+            if floor not in CURVATURE_FLOOR_WORDS:
+                raise ValueError(f"FPI curvature_floor = {floor!r} must be 'auto' (the stage cost's R_u), "
+                                 "'none' or 3 positive numbers")
+            if floor == "none":
+                object.__setattr__(self, "curvature_floor", None)
+        elif floor is not None:
+            if not isinstance(floor, tuple) or len(floor) != 3:
+                raise ValueError(f"FPI curvature_floor = {floor!r} needs 3 values (K, B, theta_e)")
+            for i, v in enumerate(floor):
+                _in_range(f"FPI curvature_floor[{i}]", v, 0.0, 1e6, low_open=True)
         if self.q_basis not in Q_BASES:
             raise ValueError(f"FPI q_basis {self.q_basis!r} is not one of {', '.join(Q_BASES)}")
+        if self.supplemental_file is not None and (
+            not isinstance(self.supplemental_file, str) or not self.supplemental_file.strip()
+        ):
+            raise ValueError(f"FPI supplemental_file = {self.supplemental_file!r} must be a file name")
 
 
 class FPILearner:
@@ -301,7 +351,9 @@ class FPILearner:
         n_action: int = 3,
         supplemental: SupplementalValue | None = None,
         initial_policy: Array | None = None,
+        r_u: tuple[float, ...] = PAPER_R_U,
     ) -> None:
+        config = config.resolve(r_u)  # curvature_floor "auto": the stage cost's R_u (``r_u``)
         self.config = config
         self.basis: QBasis = make_q_basis(config.q_basis, n_state, n_action)
         self.sigma = LinearStateFeatures(n_state)
@@ -532,7 +584,7 @@ class FPILearner:
     # -- reporting ---------------------------------------------------------
     def value_function(self) -> SupplementalValue | None:
         """The current Q-function as a supplemental value for a later trial (Remark 1)."""
-        if self.W is None:
+        if self.W is None or not np.all(np.isfinite(self.W)):
             return None
         bound = self.config.action_bound if self.config.action_bound is not None else 1.0
         return SupplementalValue(self.config.q_basis, tuple(float(v) for v in self.W), bound)
@@ -562,29 +614,63 @@ def initial_weights(config: FPIConfig, rng: np.random.Generator, n_sigma: int, n
 
 
 # -- registry ----------------------------------------------------------------
+#: what :func:`artefacts` writes as a value file's ``tuner`` (the name of the tuner that learnt it)
+VALUE_FILE_TUNERS = tuple(f"fpi-{m}" for m in MODES)
+
+
 def load_supplemental(path: str) -> list[SupplementalValue | None]:
-    """The four phases' supplemental values from a trial's ``_value.json`` (None for a
-    phase whose learner never completed a policy evaluation)."""
+    """The four phases' supplemental values from an FPI trial's ``_value.json`` (None for a
+    phase whose learner never completed a policy evaluation).
+
+    ValueError naming the file for anything else: another tuner's file, an unknown
+    key, a weight that is not a finite number, a non-positive action bound.
+    """
     from kneetune.fileio import read_json
 
     data = read_json(path, "supplemental file")
-    phases = data.get("phases") if isinstance(data, dict) else None
-    if not isinstance(phases, list) or len(phases) != 4 or any(not isinstance(v, dict | None) for v in phases):
-        raise ValueError(f"supplemental file {path!r} needs 4 phase value functions (or null) under 'phases'")
-    try:
-        return [None if v is None else SupplementalValue.from_dict(v) for v in phases]
-    except ValueError as exc:
-        raise ValueError(f"supplemental file {path!r}: {exc}") from None
+    where = f"supplemental file {str(path)!r}"
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must hold a JSON object with 'tuner' and 'phases'")
+    unknown = sorted(set(data) - {"tuner", "phases"})
+    if unknown:
+        raise ValueError(f"{where}: unknown key {unknown[0]!r}; allowed: tuner, phases")
+    tuner = data.get("tuner")
+    if tuner not in VALUE_FILE_TUNERS:
+        raise ValueError(
+            f"{where} was written by tuner {tuner!r}; a supplemental value comes from an FPI trial "
+            f"({' or '.join(VALUE_FILE_TUNERS)})"
+        )
+    phases = data.get("phases")
+    if not isinstance(phases, list) or len(phases) != 4:
+        raise ValueError(f"{where} needs 4 phase value functions (or null) under 'phases'")
+    out: list[SupplementalValue | None] = []
+    for name, v in zip(PHASE_NAMES, phases, strict=True):
+        try:
+            out.append(None if v is None else SupplementalValue.from_dict(v))
+        except ValueError as exc:
+            raise ValueError(f"{where}, phase {name}: {exc}") from None
+    return out
+
+
+def check_inputs(config: FPIConfig) -> None:
+    """Before any work: the supplemental value file, if the config names one, is an FPI value file."""
+    if config.supplemental_file:
+        load_supplemental(config.supplemental_file)
+
+
+def resolve(config: FPIConfig, stage_cost: StageCost) -> FPIConfig:
+    """``curvature_floor = "auto"`` resolved against the stage cost (:meth:`FPIConfig.resolve`)."""
+    return config.resolve(stage_cost.r_u)
 
 
 def build(config: FPIConfig, ctx: BuildContext) -> PerPhaseTuner:
-    """Four FPI learners (one per phase); the curvature floor is the stage cost's R_u."""
+    """Four FPI learners (one per phase); a ``curvature_floor`` of ``"auto"`` is the stage cost's R_u."""
     key = f"supplemental:{config.supplemental_file}"
     supplemental = ctx.cache.get(key)
     if config.supplemental_file and supplemental is None:
         supplemental = load_supplemental(config.supplemental_file)
         ctx.cache[key] = supplemental
-    cfg = replace(config, curvature_floor=tuple(ctx.problem.stage_cost.r_u))
+    cfg = resolve(config, ctx.problem.stage_cost)
     rngs = [np.random.default_rng(s) for s in ctx.rng.bit_generator.seed_seq.spawn(4)]  # type: ignore[attr-defined]
     learners = [FPILearner(cfg, rngs[m], supplemental=supplemental[m] if supplemental else None) for m in range(4)]
     return PerPhaseTuner(f"fpi-{cfg.mode}", learners)
@@ -605,6 +691,8 @@ SPEC = TunerSpec(
     config_type=FPIConfig,
     build=build,
     artefacts=artefacts,
+    check_inputs=check_inputs,
+    resolve=resolve,
     r_x=(1.0, 1.0),
-    r_u=(0.1, 0.2, 0.1),
+    r_u=PAPER_R_U,
 )

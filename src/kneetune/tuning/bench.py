@@ -25,9 +25,9 @@ from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
 from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.cost import StageCost
-from kneetune.tuning.experiment import SimulatorFactory
+from kneetune.tuning.experiment import ProgressReport, RunInterrupted, SimulatorFactory
 from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.reproduce import markdown, run_table
+from kneetune.tuning.reproduce import check_table, markdown, offset_progress, run_table, table_finished
 from kneetune.tuning.targets import Target
 
 
@@ -105,6 +105,18 @@ def tuners_section(rows: list[TunerTiming], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def tuning_benchmark_plan(
+    runs_dir: str | Path, base: ExperimentConfig, subjects: tuple[str, ...] = ("tutorial", "adult"),
+    table: str = "fpi-table3",
+) -> list[tuple[ExperimentConfig, Path]]:
+    """(base config, table directory) of each subject of the tuning benchmark."""
+    plan = []
+    for subject in subjects:
+        cfg = dataclasses.replace(base, subject=subject, mass_kg=None, height_m=None)
+        plan.append((cfg, Path(runs_dir) / f"{table}-{subject}-{base.backend}-s{base.seed}"))
+    return plan
+
+
 def run_tuning_benchmark(
     factory: SimulatorFactory,
     runs_dir: str | Path,
@@ -113,13 +125,23 @@ def run_tuning_benchmark(
     subjects: tuple[str, ...] = ("tutorial", "adult"),
     table: str = "fpi-table3",
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
+    on_progress: ProgressReport | None = None,
 ) -> list[dict[str, Any]]:
-    """``table`` on each subject (each run resumes from ``runs_dir``)."""
+    """``table`` on each subject (each run resumes from ``runs_dir``); every table's directories
+    are checked before the first trial."""
+    plan = tuning_benchmark_plan(runs_dir, base, subjects, table)
+    totals = [check_table(table, cfg, out) for cfg, out in plan]
+    total = sum(totals)
     docs = []
-    for subject in subjects:
-        cfg = dataclasses.replace(base, subject=subject, mass_kg=None, height_m=None)
-        out = Path(runs_dir) / f"{table}-{subject}-{base.backend}-s{base.seed}"
-        docs.append(run_table(table, cfg, out, factory, on_trial=on_trial))
+    before = 0
+    for (cfg, out), n in zip(plan, totals, strict=True):
+        try:
+            docs.append(run_table(table, cfg, out, factory, on_trial=on_trial,
+                                  on_progress=offset_progress(on_progress, before, total)))
+        except RunInterrupted:
+            kept = sum(table_finished(table, c, o) for c, o in plan)
+            raise RunInterrupted(runs_dir, kept, total) from None
+        before += n
     return docs
 
 
@@ -152,3 +174,60 @@ def write_tuners_section(path: str | Path, rows: list[TunerTiming], command: str
 
 def write_tuning_section(path: str | Path, docs: list[dict[str, Any]], command: str, base: ExperimentConfig) -> Path:
     return update_section(path, "tuning", tuning_section(docs, command, base))
+
+
+# -- the cross-engine check ----------------------------------------------------
+def run_engine_tuning_check(
+    factories: dict[str, SimulatorFactory],
+    runs_dir: str | Path,
+    base: ExperimentConfig,
+    *,
+    on_trial: Callable[[str, dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """``base`` (noise-free) on each backend of ``factories``, same seeds: the same trials
+    on each engine (each engine measures its own target and draws its own initial table
+    from the same streams).  Each run resumes from ``runs_dir``."""
+    from kneetune.tuning.experiment import run_experiment
+
+    out = []
+    for backend, factory in factories.items():
+        cfg = dataclasses.replace(base, backend=backend, noise="none")
+        run_dir = Path(runs_dir) / f"{cfg.label()}-{cfg.subject}-{backend}-s{cfg.seed}"
+        tag = f"{backend} "
+        cb = None if on_trial is None else (lambda s, t=tag: on_trial(t, s))
+        summary = run_experiment(cfg, run_dir, factory, on_trial=cb)
+        summary["run_dir"] = str(run_dir)
+        out.append(summary)
+    return out
+
+
+def engine_tuning_section(summaries: list[dict[str, Any]], command: str) -> str:
+    from kneetune.tuning.stats import mean_interval, wilson_interval
+
+    lines = [
+        "## Tuning on both engines (the cross-engine check of issue 7)",
+        "",
+        section_preamble(command),
+        "The same tuner, protocol, run seed and trial streams on each engine, noise-free; each engine "
+        "measures its own reachable target (its own nominal cycle) and judges its own initial draws.",
+        "",
+        "| tuner | subject | engine | success [95 % CI] | tuning cycles, mean [95 % CI] | resets/trial |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in summaries:
+        per = s["per_trial"]
+        ok = [float(t["tuning_cycles"]) for t in per if t["success"]]
+        lo, hi = wilson_interval(len(ok), len(per))
+        ci = mean_interval(ok)
+        m = s["tuning_cycles_mean"]
+        cyc = "-" if m is None else f"{m:.0f}" + (f" [{ci[0]:.0f}, {ci[1]:.0f}]" if ci else "")
+        resets = sum(t["resets"] for t in per) / len(per)
+        lines.append(
+            f"| {s.get('label', s['tuner'])} | {s['subject']} | {s['backend']} | {100 * len(ok) / len(per):.0f} % "
+            f"({len(ok)}/{len(per)}) [{100 * lo:.0f} %, {100 * hi:.0f} %] | {cyc} | {resets:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_engine_tuning_section(path: str | Path, summaries: list[dict[str, Any]], command: str) -> Path:
+    return update_section(path, "tuning-engines", engine_tuning_section(summaries, command))

@@ -27,13 +27,20 @@ from typing import Any, TypeVar
 
 from kneetune.fileio import read_toml
 from kneetune.sim.variability import HumanVariability
+from kneetune.subjects import SUBJECT_NAMES
+from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuners import registry
+from kneetune.tuners.registry import check_integer, check_number
+from kneetune.tuning.cost import StageCost
 from kneetune.tuning.initial import InitialConfig
 from kneetune.tuning.noise import NOISE_PRESETS
 from kneetune.tuning.problem import ActionStep, Bounds
 from kneetune.tuning.protocol import ProtocolConfig
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
+MAX_TRIALS = 100_000
+MAX_WORKERS = 256
+MAX_SEED = 2**63 - 1
 
 
 class EpisodeStartName(StrEnum):
@@ -127,22 +134,32 @@ class ExperimentConfig:
                 raise ValueError(f"config of tuner {name!r} must be a {spec.config_type.__name__}")
         if self.noise not in NOISE_PRESETS:
             raise ValueError(f"noise {self.noise!r} is not one of {', '.join(NOISE_PRESETS)}")
-        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or not 1 <= self.trials <= 100_000:
-            raise ValueError(f"trials = {self.trials!r} must be an integer in [1, 100000]")
-        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or not 1 <= self.workers <= 256:
-            raise ValueError(f"workers = {self.workers!r} must be an integer in [1, 256]")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
-            raise ValueError(f"seed = {self.seed!r} must be an integer in [0, 2^63)")
+        check_integer("trials", self.trials, 1, MAX_TRIALS)
+        check_integer("workers", self.workers, 1, MAX_WORKERS)
+        check_integer("seed", self.seed, 0, MAX_SEED)
         if self.executor not in EXECUTORS:
             raise ValueError(f"executor {self.executor!r} is not one of {', '.join(EXECUTORS)}")
-        for name in ("r_x", "r_u"):
+        for name, size in (("r_x", 2), ("r_u", 3)):
             v = getattr(self, name)
-            if v is not None and not all(math.isfinite(w) and w > 0 for w in v):
-                raise ValueError(f"{name} = {v} must be positive finite weights")
-        if self.mass_kg is not None and not math.isfinite(self.mass_kg):
-            raise ValueError(f"mass_kg = {self.mass_kg} is not finite")
-        if self.height_m is not None and not math.isfinite(self.height_m):
-            raise ValueError(f"height_m = {self.height_m} is not finite")
+            if v is None:
+                continue
+            if not isinstance(v, tuple) or len(v) != size:
+                raise ValueError(f"{name} = {v!r} needs {size} weights")
+            for i, w in enumerate(v):
+                check_number(f"{name}[{i}]", w, 0.0, 1e6, low_open=True)
+        if self.subject not in SUBJECT_NAMES:
+            raise ValueError(f"subject {self.subject!r} is not one of {', '.join(SUBJECT_NAMES)}")
+        for name, limits in (("mass_kg", ADULT_MASS_RANGE_KG), ("height_m", ADULT_HEIGHT_RANGE_M)):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if self.subject != "adult":
+                raise ValueError(f"{name} applies to the 'adult' subject only (subject is {self.subject!r})")
+            check_number(name, v, *limits)
+        for name in ("target_file", "address"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, str) or not v.strip()):
+                raise ValueError(f"{name} = {v!r} must be a non-empty string")
 
     def settings(self, name: str | None = None) -> Any:
         """The config of tuner ``name`` (default: this config's tuner)."""
@@ -164,12 +181,14 @@ class ExperimentConfig:
 
     def identity(self) -> dict[str, Any]:
         """The fields that determine the results: not trials, workers, executor or
-        address, nor the settings of unused tuners or noise."""
+        address, nor the settings of unused tuners or noise; the tuner's settings
+        with their ``"auto"`` values resolved (the values the tuner uses)."""
         d: dict[str, Any] = to_dict(self)
         for key in ("trials", "workers", "executor", "address", "tuners"):
             d.pop(key)
-        d["tuner_settings"] = to_dict(self.settings())
-        d["r_x"], d["r_u"] = (list(w) for w in self.stage_cost_weights())
+        r_x, r_u = self.stage_cost_weights()
+        d["tuner_settings"] = to_dict(registry.get(self.tuner).resolve(self.settings(), StageCost(r_x, r_u)))
+        d["r_x"], d["r_u"] = list(r_x), list(r_u)
         if self.noise != "human":
             d.pop("human")
         return d
@@ -203,6 +222,10 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
         inner = [a for a in args if a is not type(None)]
         if len(inner) == 1:
             return _convert(inner[0], value, where)
+        for alternative in inner:  # e.g. ``tuple[float, ...] | str``: the one the value's type fits
+            if _fits(alternative, value):
+                return _convert(alternative, value, where)
+        raise ValueError(f"{where} = {value!r} must be {' or '.join(_describe(a) for a in inner)}")
     if dataclasses.is_dataclass(tp):
         return from_mapping(tp, value, where)  # type: ignore[arg-type]
     if origin is tuple:
@@ -232,6 +255,23 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
             raise ValueError(f"{where} = {value!r} must be a string")
         return value
     raise ValueError(f"{where}: unsupported type {tp}")
+
+
+def _fits(tp: Any, value: Any) -> bool:
+    """Whether ``value`` has the JSON/TOML kind of type ``tp`` (its contents are checked later)."""
+    if typing.get_origin(tp) is tuple:
+        return isinstance(value, list | tuple)
+    if tp is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if isinstance(tp, type):
+        return isinstance(value, tp) and not (tp is int and isinstance(value, bool))
+    return False
+
+
+def _describe(tp: Any) -> str:
+    if typing.get_origin(tp) is tuple:
+        return "a list of numbers"
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(tp, str(tp))
 
 
 def config_from_mapping(data: Mapping[str, Any], where: str = "config") -> ExperimentConfig:

@@ -54,7 +54,13 @@ from kneetune.tuners.pice import pretrain as pice_pretrain
 from kneetune.tuners.registry import PretrainRequest
 from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.dataset import collect, head, validate_dataset, write_dataset
-from kneetune.tuning.experiment import SimulatorFactory, run_experiment
+from kneetune.tuning.experiment import (
+    ProgressReport,
+    RunInterrupted,
+    SimulatorFactory,
+    finished_trials,
+    run_experiment,
+)
 from kneetune.tuning.stats import mean_interval, wilson_interval
 
 TABLES = ("pice-fig4", "pice-table2", "pice-fig8")
@@ -76,6 +82,29 @@ PAPER_TABLE2 = {"pretrained": (39, 43, 42, 28), "random": (126, 94, 111, 53), "p
                 "phases_random": (4, 4, 4, 4)}
 
 OnTrial = Callable[[str, dict[str, Any]], None] | None
+
+
+@dataclass
+class _Runs:
+    """A PICE table's callbacks and its trials so far (``on_progress(finished, total)``, Ctrl-C's count)."""
+
+    out_dir: Path
+    total: int
+    on_trial: OnTrial = None
+    report: ProgressReport | None = None
+    before: int = 0  #: trials of the runs already finished
+
+
+def pice_table_trials(table: str, base: ExperimentConfig) -> int:
+    """How many trials ``table`` runs in all (for progress and for Ctrl-C's count)."""
+    n = base.trials
+    if table == "pice-fig4":
+        return n * (1 + len(FIG4_SIZES) * FIG4_DATASETS)
+    if table == "pice-table2":
+        return n * 2 * len(TABLE2_SUBJECTS)
+    if table == "pice-fig8":
+        return 1 + n * 2 * len(FIG8_TARGETS)
+    raise ValueError(f"table {table!r} is not one of {', '.join(TABLES)}")
 
 
 @dataclass(frozen=True)
@@ -177,20 +206,34 @@ def _row_stats(trials: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def _run(cfg: ExperimentConfig, run_dir: Path, factory: SimulatorFactory, on_trial: OnTrial,
+def _run(cfg: ExperimentConfig, run_dir: Path, factory: SimulatorFactory, runs: _Runs,
          tag: str) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    on_trial = runs.on_trial
+
     def cb(s: dict[str, Any]) -> None:
         if on_trial is not None:
             on_trial(tag, s)
 
-    summary = run_experiment(cfg, run_dir, factory, on_trial=cb)
+    report: ProgressReport | None = None
+    if runs.report is not None:
+        call, offset, total = runs.report, runs.before, runs.total
+
+        def report(finished: int, of: int) -> None:
+            del of
+            call(offset + finished, total)
+
+    try:
+        summary = run_experiment(cfg, run_dir, factory, on_trial=cb, on_progress=report)
+    except RunInterrupted:
+        raise RunInterrupted(runs.out_dir, runs.before + finished_trials(run_dir, cfg.trials), runs.total) from None
+    runs.before += cfg.trials
     max_updates = cfg.protocol.max_cycles // cfg.protocol.cycles_per_update
     trials = _trials(run_dir, summary, cfg.protocol.cycles_per_update, max_updates)
     return summary, trials
 
 
 # -- Fig. 4 -----------------------------------------------------------------------------------------
-def fig4(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial: OnTrial) -> dict[str, Any]:
+def fig4(base: ExperimentConfig, out: Path, factory: SimulatorFactory, runs: _Runs) -> dict[str, Any]:
     cfg = pice_base(base)
     (out / "data").mkdir(parents=True, exist_ok=True)
     datasets = [_dataset(dataclasses.replace(cfg, seed=cfg.seed + d), factory,
@@ -198,7 +241,7 @@ def fig4(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial:
                 for d in range(FIG4_DATASETS)]
     rows = []
     deploy = _with_pice(cfg, online_training=False, initial_policy="zero", policy_file=None)
-    _, trials = _run(deploy, out / "zero-policy", factory, on_trial, "zero-policy")
+    _, trials = _run(deploy, out / "zero-policy", factory, runs, "zero-policy")
     rows.append({"samples": 0, "label": "zero-output policy (no data)", "training": None, **_row_stats(trials)})
     for n in FIG4_SIZES:
         trainings, all_trials, by_dataset = [], [], []
@@ -208,7 +251,7 @@ def fig4(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial:
             doc = _pretrain(cfg.settings("pice"), data, n, policy, cfg.seed)
             trainings.append({**doc["summary"], "phases": doc["training"]})
             deploy = _with_pice(cfg, online_training=False, policy_file=str(policy))
-            _, trials = _run(deploy, out / f"offline-{n}-{d}", factory, on_trial, f"offline-{n}-{d}")
+            _, trials = _run(deploy, out / f"offline-{n}-{d}", factory, runs, f"offline-{n}-{d}")
             all_trials += trials
             by_dataset.append(_row_stats(trials)["phases_outside_tuned_mean"])
         rows.append({"samples": n, "label": f"{n} samples", "training": trainings,
@@ -276,7 +319,7 @@ def fig4_figure(path: Path, doc: dict[str, Any]) -> None:
 
 
 # -- Table II ---------------------------------------------------------------------------------------
-def table2(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial: OnTrial) -> dict[str, Any]:
+def table2(base: ExperimentConfig, out: Path, factory: SimulatorFactory, runs: _Runs) -> dict[str, Any]:
     cfg0 = pice_base(base)
     rows = []
     for label, subject, mass, height in TABLE2_SUBJECTS:
@@ -286,10 +329,10 @@ def table2(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_tria
         data = _dataset(cfg, factory, out / key / f"random-{TABLE2_SAMPLES}.parquet", TABLE2_SAMPLES)
         policy = out / key / f"offline-{TABLE2_SAMPLES}.json"
         doc = _pretrain(cfg.settings("pice"), data, TABLE2_SAMPLES, policy, cfg.seed)
-        _, pre = _run(_with_pice(cfg, policy_file=str(policy)), out / key / "pretrained", factory, on_trial,
+        _, pre = _run(_with_pice(cfg, policy_file=str(policy)), out / key / "pretrained", factory, runs,
                       f"{key}-pretrained")
         _, rnd = _run(_with_pice(cfg, policy_file=None, initial_policy="random"), out / key / "random", factory,
-                      on_trial, f"{key}-random")
+                      runs, f"{key}-random")
         ratios = [p["updates_or_max"] / r["updates_or_max"] for p, r in zip(pre, rnd, strict=True)]
         rows.append({"subject": label, "training": doc["summary"], "pretrained": _row_stats(pre),
                      "random": _row_stats(rnd), "paired_ratio_median": statistics.median(ratios),
@@ -340,7 +383,7 @@ def table2_figure(path: Path, doc: dict[str, Any]) -> None:
 
 
 # -- Fig. 8 -----------------------------------------------------------------------------------------
-def fig8(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial: OnTrial) -> dict[str, Any]:
+def fig8(base: ExperimentConfig, out: Path, factory: SimulatorFactory, runs: _Runs) -> dict[str, Any]:
     cfg0 = pice_base(base)
     label, subject, mass, height = FIG8_SOURCE
     src = _subject(cfg0, subject, mass, height)
@@ -349,7 +392,7 @@ def fig8(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial:
     offline = out / "source" / f"offline-{FIG8_SAMPLES}.json"
     _pretrain(src.settings("pice"), data, FIG8_SAMPLES, offline, src.seed)
     refine = dataclasses.replace(_with_pice(src, policy_file=str(offline)), trials=1, seed=src.seed + 1000)
-    _run(refine, out / "source" / "refine", factory, on_trial, "source-refine")
+    _run(refine, out / "source" / "refine", factory, runs, "source-refine")
     policy = out / "source" / "refine" / "trials" / "trial_0000_policy.json"
     rows = []
     for tlabel, tsub, tmass, theight, scale in FIG8_TARGETS:
@@ -360,7 +403,7 @@ def fig8(base: ExperimentConfig, out: Path, factory: SimulatorFactory, on_trial:
         for which, settings in (("transferred", {"policy_file": str(policy)}),
                                 ("random", {"policy_file": None, "initial_policy": "random"})):
             run_dir = out / key / which
-            _, trials = _run(_with_pice(cfg, **settings), run_dir, fac, on_trial, f"{key}-{which}")
+            _, trials = _run(_with_pice(cfg, **settings), run_dir, fac, runs, f"{key}-{which}")
             row[which] = _row_stats(trials)
             row[f"{which}_cost_trial0"] = _costs(run_dir)
         rows.append(row)
@@ -415,8 +458,11 @@ RUNNERS = {"pice-fig4": (fig4, fig4_markdown, fig4_figure), "pice-table2": (tabl
 
 
 def run_pice_table(table: str, base: ExperimentConfig, out_dir: str | Path, factory: SimulatorFactory, *,
-                   on_trial: OnTrial = None) -> dict[str, Any]:
-    """Run (or resume) a PICE table; writes ``<table>.md``, ``.json`` and ``.png`` into ``out_dir``."""
+                   on_trial: OnTrial = None, on_progress: ProgressReport | None = None) -> dict[str, Any]:
+    """Run (or resume) a PICE table; writes ``<table>.md``, ``.json`` and ``.png`` into ``out_dir``.
+
+    ``on_progress(finished, total)`` counts the table's trials; Ctrl-C raises
+    :class:`RunInterrupted` with the trials kept."""
     if table not in RUNNERS:
         raise ValueError(f"table {table!r} is not one of {', '.join(RUNNERS)}")
     run, md, figure = RUNNERS[table]
@@ -424,7 +470,8 @@ def run_pice_table(table: str, base: ExperimentConfig, out_dir: str | Path, fact
     out.mkdir(parents=True, exist_ok=True)
     subject = _label(base) if table == "pice-fig4" else "subjects of the rows"
     doc = {"table": table, "subject": subject, "backend": base.backend, "trials": base.trials,
-           "seed": base.seed, "initial_spread": INITIAL_SPREAD, **run(base, out, factory, on_trial),
+           "seed": base.seed, "initial_spread": INITIAL_SPREAD,
+           **run(base, out, factory, _Runs(out, pice_table_trials(table, base), on_trial, on_progress)),
            "markdown": str(out / f"{table}.md"), "figure": str(out / f"{table}.png")}
     write_text_atomic(out / f"{table}.md", md(doc))
     figure(out / f"{table}.png", doc)
