@@ -40,6 +40,8 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("bench", "tuning-engines"),
     ("track",),
     ("bench", "continuous"),
+    ("data", "collect"),
+    ("data", "validate"),
 )
 PART2: tuple[tuple[str, ...], ...] = ()
 """Commands not yet covered (none: a new command goes into ``COVERED`` with its fuzz strategies)."""
@@ -51,6 +53,8 @@ POSITIONAL: dict[tuple[str, ...], tuple[str, ...]] = {
     ("leg", "run"): ("--virtual",),
     ("leg", "check"): ("--virtual",),
     ("pretrain",): ("--tuner", "fpi", "--out", "artefact.json"),
+    ("data", "collect"): ("--out", "d.parquet"),
+    ("data", "validate"): ("d.parquet",),
 }
 
 

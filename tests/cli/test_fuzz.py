@@ -209,7 +209,9 @@ SUPPLEMENTALS = [
 BY_OPTION: dict[str, Any] = {
     "--plot": lambda path: st.one_of(_output_file("--plot", ".png"), st.just(Case(("--plot", "fig.jpg"))))
     if path == ("tune",) else _output_file("--plot", ".png"),  # (walk --plot writes a PNG under any name)
-    "--out": lambda path: (
+    "--out": lambda path: _output_file("--out", ".parquet") if path == ("data", "collect") else (
+        _output_file("--out", ".json") if path == ("pretrain",) else None
+    ) or (
         _output_dir("--out", path) if path in (("tune",), ("demo",), ("reproduce",), ("leg", "run"), ("track",))
         else st.one_of(
             _output_file("--out", ".md"), st.just(Case(("--out", "B.md"), {"B.md": BINARY}))  # not text
@@ -240,6 +242,8 @@ BY_OPTION: dict[str, Any] = {
         Case(("--policies", "empty"), dirs=("empty",)),  # a directory without a training run
         Case(("--policies", "run"), {"run/summary.json": b"{"}),
     ]),
+    "--behavior": lambda path: TEXT.filter(lambda s: s != "random" and s not in registry.names())
+    .map(lambda s: Case(("--behavior", s))),
     "--inject": lambda path: st.one_of(
         TEXT.filter(lambda s: "@" not in s),
         st.sampled_from(["nan-encoder@", "nan-encoder@soon", "nan-encoder@-1", "nan-encoder@nan", "bogus@1",

@@ -28,8 +28,8 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["walk", "--cycle", "3"], "no such option --cycle (did you mean --cycles?)"),
         (["walk", "extra"], "unexpected argument 'extra' for kneetune walk"),
         (["nosuch"],
-         "no such command 'nosuch'; kneetune has bench, demo, leg, motion, pretrain, reproduce, subject, track, "
-         "tune, walk"),
+         "no such command 'nosuch'; kneetune has bench, data, demo, leg, motion, pretrain, reproduce, subject, "
+         "track, tune, walk"),
         (["bench", "nosuch"], "no such command 'nosuch'; kneetune bench has all, continuous, engines, leg, qp"),
         (["--bogus"], "no such option --bogus; kneetune accepts --version"),
         (["subject", "search", "--generations", "0"], "--generations 0 is outside [1, 1000]"),
@@ -47,7 +47,7 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["tune", "--seed", "-1"], "--seed -1 is outside [0, 9223372036854775807]"),
         (["tune", "--noise", "loud"],
          "--noise 'loud' is not one of none, sensor5, sensor10, actuator5, actuator10, human"),
-        (["tune", "--tuner", "pice"], "--tuner 'pice' is not one of fpi, dhdp, oracle"),
+        (["tune", "--tuner", "nosuch"], "--tuner 'nosuch' is not one of fpi, dhdp, oracle, pice, gpi, nfqca"),
         (["tune", "--fpi-mode", "online"], "--fpi-mode 'online' is not one of batch, incremental"),
         (["tune", "--executor", "dask"], "--executor 'dask' is not one of process, ray"),
         (["tune", "--mass-kg", "500"], "--mass-kg 500 is outside [50, 110]"),
@@ -57,8 +57,8 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["tune", "--trials", "2", "--plot", "f.png", "--plot-trial", "2"], "--plot-trial 2 must be in [0, 1]"),
         (["demo", "--trial", "-1"], "--trial -1 is outside [0, 99999]"),
         (["reproduce"],
-         "missing TABLE: one of fpi-table2, fpi-table3, fpi-table4, dhdp-table3, dhdp-table3-episodic "
-         "(see kneetune reproduce --help)"),
+         "missing TABLE: one of fpi-table2, fpi-table3, fpi-table4, dhdp-table3, dhdp-table3-episodic, pice-fig4, "
+         "pice-table2, pice-fig8 (see kneetune reproduce --help)"),
         (["reproduce", "fpi-table9"], "TABLE 'fpi-table9' is not one of fpi-table2, fpi-table3, fpi-table4"),
         (["reproduce", "fpi-table2", "x"],
          "unexpected argument 'x' for kneetune reproduce, which takes TABLE and options"),

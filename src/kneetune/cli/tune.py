@@ -42,7 +42,8 @@ NoiseName = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10", "h
 ExecutorName = Literal["process", "ray"]  # tuning.config.EXECUTORS
 FPIMode = Literal["batch", "incremental"]  # tuners.fpi.MODES
 TableName = Literal[  # tuning.reproduce.TABLES
-    "fpi-table2", "fpi-table3", "fpi-table4", "dhdp-table3", "dhdp-table3-episodic"]
+    "fpi-table2", "fpi-table3", "fpi-table4", "dhdp-table3", "dhdp-table3-episodic", "pice-fig4", "pice-table2",
+    "pice-fig8"]
 
 _DEFAULT = ExperimentConfig()
 _MAX_CYCLES = 100_000

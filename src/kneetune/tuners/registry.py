@@ -162,6 +162,9 @@ ENTRY_POINTS: dict[str, str] = {
     "fpi": "kneetune.tuners.fpi:SPEC",
     "dhdp": "kneetune.tuners.dhdp:SPEC",
     "oracle": "kneetune.tuning.oracle:SPEC",
+    "pice": "kneetune.tuners.pice:SPEC",
+    "gpi": "kneetune.tuners.gpi:SPEC",
+    "nfqca": "kneetune.tuners.nfqca:SPEC",
 }
 
 _LOADED: dict[str, TunerSpec[Any]] = {}

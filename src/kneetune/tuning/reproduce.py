@@ -20,7 +20,9 @@ Tables (``TABLES``):
   N_b = 20);
 * ``dhdp-table3`` (and ``dhdp-table3-episodic``): the dHDP paper's tracking
   scenarios, training and testing, every registered tuner
-  (:mod:`kneetune.tuning.track_table`).
+  (:mod:`kneetune.tuning.track_table`);
+* ``pice-fig4``, ``pice-table2``, ``pice-fig8``: the PICE paper's offline,
+  online and robustness tests (:mod:`kneetune.tuning.reproduce_pice`).
 """
 
 from __future__ import annotations
@@ -162,7 +164,8 @@ def fpi_table4_rows(supplemental_file: str) -> list[Row]:
 
 #: the tracking tables (the dHDP paper's Table III, :mod:`kneetune.tuning.track_table`)
 TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
-TABLES = ("fpi-table2", "fpi-table3", "fpi-table4", *TRACK_TABLES)
+PICE_TABLES = ("pice-fig4", "pice-table2", "pice-fig8")  #: kneetune.tuning.reproduce_pice
+TABLES = ("fpi-table2", "fpi-table3", "fpi-table4", *TRACK_TABLES, *PICE_TABLES)
 
 
 def row_result(row: Row, summary: dict[str, Any]) -> dict[str, Any]:
@@ -205,6 +208,8 @@ def table_rows(table: str, supplemental_file: str = "") -> list[Row]:
     """The rows of ``table`` (``supplemental_file``: FPI Table IV's supplemental value)."""
     if table not in TABLES or table in TRACK_TABLES:
         raise ValueError(f"table {table!r} is not one of {', '.join(t for t in TABLES if t not in TRACK_TABLES)}")
+    if table in PICE_TABLES:
+        raise ValueError(f"table {table!r} is a PICE table; its runs are planned by kneetune.tuning.reproduce_pice")
     if table == "fpi-table3":
         return fpi_table3_rows()
     if table == "fpi-table2":
@@ -237,6 +242,10 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
         from kneetune.tuning.track_table import check_track_table
 
         return check_track_table(table, base, out, what)
+    if table in PICE_TABLES:
+        from kneetune.tuning.reproduce_pice import pice_table_trials
+
+        return pice_table_trials(table, base)
     total = 0
     for run in plan_table(table, base, out):
         if not run.needs_table_input or Path(run.config.settings("fpi").supplemental_file or "").exists():
@@ -290,6 +299,10 @@ def run_table(
         from kneetune.tuning.track_table import run_track_table
 
         return run_track_table(table, base, out, on_trial=on_trial, on_progress=on_progress, total=total)
+    if table in PICE_TABLES:
+        from kneetune.tuning.reproduce_pice import run_pice_table
+
+        return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
     results = []
     before = 0
     for run in plan_table(table, base, out):
