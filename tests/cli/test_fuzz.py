@@ -205,18 +205,22 @@ SUPPLEMENTALS = [
 ]
 
 
+def _out(path: tuple[str, ...]) -> st.SearchStrategy[Case]:
+    """``--out``: a run directory, a written file, or a benchmarks file updated in place."""
+    if path in (("tune",), ("demo",), ("reproduce",), ("leg", "run"), ("track",)):
+        return _output_dir("--out", path)
+    if path == ("data", "collect"):
+        return _output_file("--out", ".parquet")
+    if path == ("pretrain",):
+        return _output_file("--out", ".json")
+    return st.one_of(_output_file("--out", ".md"), st.just(Case(("--out", "B.md"), {"B.md": BINARY})))  # not text
+
+
 #: bad values of options whose type does not say what is valid
 BY_OPTION: dict[str, Any] = {
     "--plot": lambda path: st.one_of(_output_file("--plot", ".png"), st.just(Case(("--plot", "fig.jpg"))))
     if path == ("tune",) else _output_file("--plot", ".png"),  # (walk --plot writes a PNG under any name)
-    "--out": lambda path: _output_file("--out", ".parquet") if path == ("data", "collect") else (
-        _output_file("--out", ".json") if path == ("pretrain",) else None
-    ) or (
-        _output_dir("--out", path) if path in (("tune",), ("demo",), ("reproduce",), ("leg", "run"), ("track",))
-        else st.one_of(
-            _output_file("--out", ".md"), st.just(Case(("--out", "B.md"), {"B.md": BINARY}))  # not text
-        )
-    ),
+    "--out": lambda path: _out(path),
     "--runs-dir": lambda path: _output_dir("--runs-dir", path),
     "--config": lambda path: _file_cases("--config", "c.toml", CONFIGS),
     "--target": lambda path: _file_cases("--target", "t.toml", TARGETS),
