@@ -229,7 +229,10 @@ class ResponseModel:
         self.intercept = intercept
         off = 1 if intercept else 0
         #: per group, the columns of the full regressor it uses
-        self.cols = [([0] if intercept else []) + [off + j for j in idx] for idx in self.params]
+        self.cols = [np.array(([0] if intercept else []) + [off + j for j in idx]) for idx in self.params]
+        self._idx = [np.array(idx) for idx in self.params]
+        self._mesh = [np.ix_(idx, idx) for idx in self.params]
+        self._cache: dict[str, Array] = {}
         self.forgetting = forgetting
         self.noise_memory = noise_memory
         self.sigma2_floor = noise_sd_floor**2
@@ -255,9 +258,12 @@ class ResponseModel:
 
     def jacobian(self) -> Array:
         """The estimate of ``G`` (8 x 12), zero outside each group's parameters."""
-        g = np.zeros((N_Z, N_U))
-        for m, idx in enumerate(self.params):
-            g[2 * m:2 * m + 2, idx] = self._slope(m)[0]
+        g = self._cache.get("jacobian")
+        if g is None:
+            g = np.zeros((N_Z, N_U))
+            for m, idx in enumerate(self._idx):
+                g[2 * m:2 * m + 2, idx] = self._slope(m)[0]
+            self._cache["jacobian"] = g
         return g
 
     def level(self, s: Array) -> tuple[Array, Array]:
@@ -275,57 +281,61 @@ class ResponseModel:
     def uncertainty(self) -> Array:
         """``sum_r sigma2_r P_r`` (slopes) embedded in 12 x 12: ``u' (.) u`` is the summed
         predicted variance of ``G u`` over the 8 rows."""
-        out = np.zeros((N_U, N_U))
-        for m, idx in enumerate(self.params):
-            out[np.ix_(idx, idx)] += (self.sigma2[2 * m] + self.sigma2[2 * m + 1]) * self._slope(m)[1]
+        out = self._cache.get("uncertainty")
+        if out is None:
+            out = np.zeros((N_U, N_U))
+            for m, mesh in enumerate(self._mesh):
+                out[mesh] += (self.sigma2[2 * m] + self.sigma2[2 * m + 1]) * self._slope(m)[1]
+            self._cache["uncertainty"] = out
         return out
 
     def predicted_var(self, u: Array) -> Array:
         """(8,) variance of each row of ``G u`` under the posterior."""
-        out = np.empty(N_Z)
-        for m, idx in enumerate(self.params):
+        q = np.empty(N_Z)
+        for m, idx in enumerate(self._idx):
             ug = u[idx]
-            q = float(ug @ self._slope(m)[1] @ ug)
-            out[2 * m] = self.sigma2[2 * m] * q
-            out[2 * m + 1] = self.sigma2[2 * m + 1] * q
-        return out
+            q[2 * m:2 * m + 2] = ug @ self._slope(m)[1] @ ug
+        return np.asarray(self.sigma2 * q, dtype=float)
 
     def uncertainty_factor(self) -> Array:
         """(12,) per parameter: sqrt(P_jj / P0_jj) of its slope, averaged over the groups that use it."""
-        acc = np.zeros(N_U)
-        cnt = np.zeros(N_U)
-        off = 1 if self.intercept else 0
-        for m, idx in enumerate(self.params):
-            ratio = np.diag(self.p[m])[off:] / self.p0_diag[m][off:]
-            acc[idx] += np.sqrt(np.clip(ratio, 0.0, 1.0))
-            cnt[idx] += 1
-        return np.asarray(np.where(cnt > 0, acc / np.maximum(cnt, 1), 1.0), dtype=float)
+        out = self._cache.get("factor")
+        if out is None:
+            acc = np.zeros(N_U)
+            cnt = np.zeros(N_U)
+            off = 1 if self.intercept else 0
+            for m, idx in enumerate(self._idx):
+                ratio = np.diag(self.p[m])[off:] / self.p0_diag[m][off:]
+                acc[idx] += np.sqrt(np.clip(ratio, 0.0, 1.0))
+                cnt[idx] += 1
+            out = np.asarray(np.where(cnt > 0, acc / np.maximum(cnt, 1), 1.0), dtype=float)
+            self._cache["factor"] = out
+        return out
 
     # -- learning ------------------------------------------------------------
     def update(self, regressor: Array, target: Array) -> None:
         """One RLS step: ``regressor`` is ``u`` (12,) and ``target`` ``dz`` (difference model),
         or ``(1, s)`` (13,) and ``z`` (level model)."""
         lam = self.forgetting
-        dz = target
+        mem = self.noise_memory
         for m, c in enumerate(self.cols):
             ug = regressor[c]
             p = self.p[m]
             pu = p @ ug
-            denom = lam + float(ug @ pu)
-            k = pu / denom
-            rows = slice(2 * m, 2 * m + 2)
-            e = dz[rows] - self.theta[m] @ ug
-            self.theta[m] += np.outer(e, k)
+            upu = float(ug @ pu)
+            k = pu / (lam + upu)
+            e = target[2 * m:2 * m + 2] - self.theta[m] @ ug
+            self.theta[m] += e[:, None] * k[None, :]
             # normalised innovation variance (per row), floored
-            nu2 = e * e / (1.0 + float(ug @ pu))
-            s2 = self.noise_memory * self.sigma2[rows] + (1.0 - self.noise_memory) * nu2
-            self.sigma2[rows] = np.maximum(s2, self.sigma2_floor)
-            p = p - np.outer(k, pu)
+            s2 = mem * self.sigma2[2 * m:2 * m + 2] + (1.0 - mem) * (e * e / (1.0 + upu))
+            self.sigma2[2 * m:2 * m + 2] = np.maximum(s2, self.sigma2_floor)
+            p = p - k[:, None] * pu[None, :]
             p = 0.5 * (p + p.T)
-            if float(np.trace(p)) < self.p_cap[m] * lam:
-                p = p / lam  # forgetting, without wind-up beyond the prior
+            if p.trace() < self.p_cap[m] * lam:
+                p *= 1.0 / lam  # forgetting, without wind-up beyond the prior
             self.p[m] = p
         self.updates += 1
+        self._cache.clear()
 
     # -- artefact ------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -359,6 +369,7 @@ class ResponseModel:
             self.p[m] = p
             self.p_cap[m] = float(np.trace(self.p[m]))
             self.p0_diag[m] = np.maximum(np.diag(self.p[m]).copy(), 1e-12)
+        self._cache.clear()
 
 
 @dataclass(frozen=True)
@@ -545,15 +556,17 @@ class NewtonTuner:
     def _shorten(self, zh: Array, u: Array) -> Array:
         """Halve the step while its predicted state leaves the safety margin where it makes it worse."""
         c = self.config
-        g = self.model.jacobian()
         limit = c.safety_fraction * self.safety_z
+        du = self.model.jacobian() @ u
+        sd = c.safety_sigmas * np.sqrt(self.model.predicted_var(u))
+        a_zh = np.abs(zh)
+        scale = 1.0
         for _ in range(c.shorten_max + 1):
-            pred = zh + g @ u
-            spread = c.safety_sigmas * np.sqrt(self.model.predicted_var(u))
-            worse = (np.abs(pred) + spread > limit) & (np.abs(pred) > np.abs(zh))
+            a_pred = np.abs(zh + scale * du)
+            worse = (a_pred + scale * sd > limit) & (a_pred > a_zh)
             if not worse.any():
-                return u
-            u = 0.5 * u
+                return u if scale == 1.0 else scale * u
+            scale *= 0.5
             self.shortened += 1
         return np.zeros(N_U)
 

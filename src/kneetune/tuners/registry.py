@@ -28,6 +28,7 @@ import numpy as np
 from kneetune.tuners.base import Tuner
 
 if TYPE_CHECKING:
+    from kneetune.impedance import Impedance
     from kneetune.interfaces import Simulator
     from kneetune.tuning.problem import TuningProblem
 
@@ -46,6 +47,9 @@ class BuildContext:
     """Only for references that measure the subject (the oracle); a tuner must not use it."""
     cache: dict[str, Any] = field(default_factory=dict)
     """Per-process cache shared by the trials of one experiment (e.g. measured Jacobians)."""
+    initial: Impedance | None = None
+    """The trial's initial impedance (the setting the leg starts from; a leg knows it), if known:
+    black-box optimisers centre their search box on it."""
 
 
 def _no_artefacts(tuner: Tuner) -> dict[str, Any]:
@@ -108,6 +112,8 @@ ENTRY_POINTS: dict[str, str] = {
     "dhdp": "kneetune.tuners.dhdp:SPEC",
     "oracle": "kneetune.tuning.oracle:SPEC",
     "newton": "kneetune.tuners.newton:SPEC",
+    "cmaes": "kneetune.tuners.cmaes:SPEC",
+    "bo": "kneetune.tuners.bo:SPEC",
 }
 
 _LOADED: dict[str, TunerSpec[Any]] = {}

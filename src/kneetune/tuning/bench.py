@@ -49,6 +49,9 @@ TIMED: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
     ("fpi-incremental", "fpi", _fpi(mode="incremental")),
     ("fpi-incremental-per", "fpi", _fpi(mode="incremental", prioritized=True)),
     ("dhdp", "dhdp", lambda c: c),
+    ("newton", "newton", lambda c: c),
+    ("newton-joint", "newton", _fpi(structure="joint")),
+    ("newton-phase", "newton", _fpi(structure="phase")),
 )
 
 

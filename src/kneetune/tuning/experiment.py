@@ -125,7 +125,7 @@ def run_one(
     seed, (_, s_tuner, s_act, s_noise) = trial_streams(cfg.seed, index)
     spec = registry.get(cfg.tuner)
     ctx = BuildContext(problem=problem, rng=np.random.default_rng(s_tuner), simulator=sim,
-                       cache={} if cache is None else cache)
+                       cache={} if cache is None else cache, initial=initial.impedance)
     tuner = spec.build(cfg.settings(), ctx)
     env = TuningEnv(sim, problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
     rec = run_trial(env, tuner, initial.impedance, np.random.default_rng(s_act), noise_seed=s_noise, progress=progress)

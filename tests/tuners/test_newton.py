@@ -1,0 +1,166 @@
+"""The Newton tuner on linear problems with a known Jacobian (no simulator), its model and its rules."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from kneetune.tuners.newton import (
+    ModelPrior,
+    NewtonConfig,
+    NewtonTuner,
+    ResponseModel,
+    Structure,
+    group_params,
+)
+
+TOL = np.array([[0.143, 0.167], [0.201, 0.167], [0.168, 0.167], [0.25, 0.167]])
+
+
+def _jacobian(seed: int, structure: str = "causal") -> np.ndarray:
+    """A random 8 x 12 Jacobian [x per maximum step] with the given sparsity, of the walker's size."""
+    rng = np.random.default_rng(seed)
+    g = np.zeros((8, 12))
+    for m, idx in enumerate(group_params(structure)):
+        g[2 * m:2 * m + 2, idx] = rng.normal(scale=0.05, size=(2, len(idx)))
+        own = slice(3 * m, 3 * m + 3)
+        g[2 * m:2 * m + 2, own] += rng.normal(scale=0.15, size=(2, 3))  # stronger own-phase response
+    return g
+
+
+def _run(tuner: NewtonTuner, jac: np.ndarray, x0: np.ndarray, cycles: int, seed: int,
+         sensor: float = 0.0) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Closed loop on x = x0 + J s (the impedance accumulates the actions), sensor noise in tolerances."""
+    rng = np.random.default_rng(seed)
+    s = np.zeros(12)
+    true_x: list[np.ndarray] = []
+    acts: list[np.ndarray] = []
+    def measure() -> np.ndarray:
+        x = (x0.reshape(8) + jac @ s).reshape(4, 2)
+        true_x.append(x)
+        return x + sensor * rng.uniform(-1, 1, (4, 2)) * TOL
+    obs = measure()
+    for _ in range(cycles):
+        u = np.clip(tuner.act(obs, rng), -1, 1)
+        acts.append(u)
+        s = s + u.reshape(12)
+        nxt = measure()
+        tuner.observe(obs, u, np.zeros(4), nxt)
+        obs = nxt
+    return true_x, acts
+
+
+def _x0(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(100 + seed)
+    return rng.uniform(-3, 3, (4, 2)) * TOL  # up to three tolerances off in every component
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("model", ["level", "difference"])
+def test_newton_brings_every_phase_inside_its_tolerance(seed: int, model: str) -> None:
+    jac = _jacobian(seed)
+    tuner = NewtonTuner(NewtonConfig(model=model), TOL)
+    xs, acts = _run(tuner, jac, _x0(seed), 40, seed)
+    inside = [bool(np.all(np.abs(x) <= TOL)) for x in xs]
+    assert all(inside[-10:]), f"not inside over the last 10 cycles: {inside}"
+    assert all(np.all(np.abs(u) <= 1.0) for u in acts)
+
+
+def test_the_level_model_recovers_the_jacobian() -> None:
+    jac = _jacobian(3)
+    tuner = NewtonTuner(NewtonConfig(hold=False, dither=0.3, dither_floor=1.0), TOL)
+    _run(tuner, jac, _x0(3), 60, 3)
+    g = tuner.model.jacobian() * TOL.reshape(8, 1)  # back to scaled states
+    assert np.max(np.abs(g - jac)) < 0.02 * np.max(np.abs(jac))
+
+
+def test_the_causal_structure_has_no_coefficients_for_later_phases() -> None:
+    tuner = NewtonTuner(NewtonConfig(), TOL)
+    _run(tuner, _jacobian(1), _x0(1), 20, 1)
+    g = tuner.model.jacobian()
+    for m in range(4):
+        assert np.all(g[2 * m:2 * m + 2, 3 * (m + 1):] == 0.0)
+
+
+def test_under_sensor_noise_the_level_model_still_converges() -> None:
+    jac = _jacobian(2)
+    tuner = NewtonTuner(NewtonConfig(), TOL)
+    xs, _ = _run(tuner, jac, _x0(2), 60, 2, sensor=0.3)
+    assert all(np.all(np.abs(x) <= TOL) for x in xs[-10:])
+
+
+def test_hold_gives_no_action_while_every_phase_is_inside() -> None:
+    tuner = NewtonTuner(NewtonConfig(), TOL)
+    a = tuner.act(0.2 * TOL, np.random.default_rng(0))
+    assert np.all(a == 0.0) and tuner.holds == 1
+    b = NewtonTuner(NewtonConfig(hold=False), TOL).act(0.2 * TOL, np.random.default_rng(0))
+    assert np.any(b != 0.0)  # without the hold rule it explores
+
+
+def test_a_step_whose_predicted_state_leaves_the_safety_box_is_shortened() -> None:
+    # a known model (a tight prior): the SWF peak moves 0.6 scaled units per step of SWF theta_e
+    theta = [np.zeros((2, len(idx))) for idx in group_params("causal")]
+    theta[2][0, 8] = 0.6 / TOL[2, 0]
+    cov = [1e-8 * np.eye(len(idx)) for idx in group_params("causal")]
+    prior = ModelPrior(Structure.CAUSAL, theta, cov, np.full(8, 1e-4))
+    cfg = NewtonConfig(hold=False, prior_dither=0.0, gain=1.0, damping=0.0, safety_fraction=0.8)
+    tuner = NewtonTuner(cfg, TOL, prior)
+    x = np.zeros((4, 2))
+    x[2, 0] = 0.5  # a step of -1 would land at -0.1; one of +1 at 1.1 (outside the safety box)
+    x[0, 0] = 1.0 * TOL[0, 0] * 1.5  # STF out of its tolerance: no hold
+    a = tuner.act(x, np.random.default_rng(0))
+    assert a[2, 2] < 0  # it steps towards zero ...
+    # ... and a target beyond the box is never approached by more than the safety margin allows:
+    tuner2 = NewtonTuner(cfg, TOL, prior)
+    x2 = x.copy()
+    x2[2, 0] = -0.75  # the step that zeroes it (+1.25 of theta_e) is clipped to +1: lands at -0.15
+    b = tuner2.act(x2, np.random.default_rng(0))
+    pred = x2[2, 0] + 0.6 * b[2, 2]
+    assert abs(pred) <= 0.8 + 1e-9
+
+
+def test_the_artefact_is_json_and_names_the_units() -> None:
+    tuner = NewtonTuner(NewtonConfig(), TOL)
+    _run(tuner, _jacobian(0), _x0(0), 12, 0)
+    from kneetune.tuners.newton import artefacts
+
+    doc = json.loads(json.dumps(artefacts(tuner)))
+    assert doc["model"]["format"] == "kneetune-newton-model-1"
+    assert np.asarray(doc["model"]["jacobian"]).shape == (8, 12)
+    assert "tolerance units" in doc["model"]["units"]
+
+
+def test_a_prior_starts_the_model_from_its_mean() -> None:
+    jac = _jacobian(4)
+    params = group_params("causal")
+    theta = [(jac[2 * m:2 * m + 2, idx] / TOL.reshape(8, 1)[2 * m:2 * m + 2]) for m, idx in enumerate(params)]
+    prior = ModelPrior(Structure.CAUSAL, theta, [1e-4 * np.eye(len(i)) for i in params], np.full(8, 1e-3))
+    tuner = NewtonTuner(NewtonConfig(), TOL, prior)
+    assert np.allclose(tuner.model.jacobian() * TOL.reshape(8, 1), jac)
+    xs, _ = _run(tuner, jac, _x0(4), 12, 4)
+    first_inside = next(i for i, x in enumerate(xs) if np.all(np.abs(x) <= TOL))
+    assert first_inside <= 4  # no identification needed
+
+
+def test_prior_documents_are_checked() -> None:
+    with pytest.raises(ValueError, match="not a kneetune Newton prior"):
+        ModelPrior.from_dict({"format": "x"}, "p.json")
+    params = group_params("causal")
+    good = ModelPrior(Structure.CAUSAL, [np.zeros((2, len(i))) for i in params],
+                      [np.eye(len(i)) for i in params], np.ones(8)).to_dict()
+    assert ModelPrior.from_dict(json.loads(json.dumps(good))).structure is Structure.CAUSAL
+    bad = json.loads(json.dumps(good))
+    bad["groups"][1]["covariance"] = (-np.eye(6)).tolist()
+    with pytest.raises(ValueError, match="not positive definite"):
+        ModelPrior.from_dict(bad, "p.json")
+    with pytest.raises(ValueError, match="differs"):
+        ResponseModel("phase", 3.0, 0.1, 0.95, 0.9, 0.02).load_prior(ModelPrior.from_dict(good))
+
+
+@pytest.mark.parametrize(("field", "value"), [("gain", 0.0), ("forgetting", 1.5), ("structure", "full"),
+                                              ("model", "arx"), ("identify_cycles", -1), ("noise_sd", 0.0)])
+def test_bad_settings_name_the_value_and_the_range(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field):
+        NewtonConfig(**{field: value})  # type: ignore[arg-type]
