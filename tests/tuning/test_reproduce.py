@@ -25,9 +25,13 @@ def _base(**kw: object) -> ExperimentConfig:
 def test_fpi_table3_has_every_condition_and_resumes(tmp_path: Path) -> None:
     doc = run_table("fpi-table3", _base(), tmp_path, fake_factory)
     noises = {(r["tuner"], r["noise"]) for r in doc["rows"] if r["criterion"] == "phase"}
-    for tuner in ("fpi", "dhdp"):
+    for tuner in ("fpi", "dhdp", "newton", "cmaes", "bo"):
         for noise in ("none", "sensor5", "sensor10", "actuator5", "actuator10", "human"):
             assert (tuner, noise) in noises
+    prior_rows = [r for r in doc["rows"] if r["label"] == "newton + prior"]
+    assert [r["noise"] for r in prior_rows] == ["none", "sensor5", "sensor10", "actuator5", "actuator10", "human"]
+    assert (tmp_path / "newton-prior.json").exists()
+    assert "in** the population" in (tmp_path / "fpi-table3.md").read_text()  # the tutorial is in every population
     row = next(r for r in doc["rows"] if r["tuner"] == "fpi" and r["noise"] == "none" and r["criterion"] == "phase")
     assert row["paper"] == {"success_rate": 28 / 30, "tuning_cycles_mean": 107}
     lo, hi = row["success_ci95"]

@@ -290,7 +290,8 @@ def bench_tuners(
         print_json({"rows": [asdict(r) for r in rows]})
         return
     for r in rows:
-        print(f"{r.name:22s} mean {r.mean_us:7.0f} us  slowest {r.max_us:7.0f} us per 4-phase update")
+        print(f"{r.name:22s} mean {r.mean_us:7.0f} us  slowest {r.max_us:7.0f} us (CPU {r.max_cpu_us:6.0f} us) "
+              "per 4-phase update")
 
 
 def bench_tuning(

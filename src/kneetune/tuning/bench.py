@@ -37,6 +37,9 @@ class TunerTiming:
     mean_us: float  #: mean wall time of one 4-phase update (observe + act) [us]
     max_us: float  #: slowest 4-phase update [us]
     per_phase_mean_us: float
+    max_cpu_us: float = 0.0
+    """Slowest update in this thread's CPU time [us]: the compute itself, without the time the
+    thread waited for a core (on a loaded machine the wall-clock maximum is mostly that wait)."""
 
 
 def _fpi(**kw: Any) -> Callable[[Any], Any]:
@@ -74,17 +77,19 @@ def time_tuners(updates: int = 400, seed: int = 0) -> list[TunerTiming]:
         b = rng.normal(scale=0.1, size=(4, 2, 3))
         x = rng.uniform(-0.5, 0.5, (4, 2))
         u = np.clip(tuner.act(x, rng), -1, 1)
-        times = []
+        times, cpu = [], []
         for _ in range(updates):
             xn = x + np.einsum("mij,mj->mi", b, u) + rng.normal(scale=0.01, size=(4, 2))
             cost = problem.cost(x, u)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             tuner.observe(x, u, cost, xn)
             un = tuner.act(xn, rng)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
             x, u = np.clip(xn, -1, 1), np.clip(un, -1, 1)
         t = np.array(times) * 1e6
-        out.append(TunerTiming(label, float(t.mean()), float(t.max()), float(t.mean() / 4)))
+        out.append(TunerTiming(label, float(t.mean()), float(t.max()), float(t.mean() / 4),
+                               float(np.max(cpu) * 1e6)))
     return out
 
 
@@ -97,11 +102,17 @@ def tuners_section(rows: list[TunerTiming], command: str) -> str:
         "synthetic transitions, no simulator. FPI batch mode evaluates once per batch, "
         "so its worst case is the update that solves eq. (26) and improves the policy.",
         "",
-        "| tuner | mean per update [us] | slowest update [us] | mean per phase learner [us] |",
-        "|---|---|---|---|",
+        "The slowest update is given in wall-clock time and in the thread's CPU time (without the time "
+        "spent waiting for a core, which dominates the wall-clock maximum on a loaded machine). "
+        "Newton and its joint / per-phase variants are one joint tuner: 'per phase' is a quarter of its update.",
+        "",
+        "| tuner | mean per update [us] | slowest update [us] | slowest update, CPU time [us] "
+        "| mean per phase learner [us] |",
+        "|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r.name} | {r.mean_us:.0f} | {r.max_us:.0f} | {r.per_phase_mean_us:.0f} |")
+        lines.append(f"| {r.name} | {r.mean_us:.0f} | {r.max_us:.0f} | {r.max_cpu_us:.0f} "
+                     f"| {r.per_phase_mean_us:.0f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -74,6 +74,9 @@ FPI_TABLE3: dict[tuple[str, str], PaperFigure] = {
 
 #: tuners named by FPI Table III, then kneetune's own and the black-box baselines (rows where registered)
 TABLE3_TUNERS = ("fpi", "gpi", "nfqca", "dhdp", "newton", "cmaes", "bo")
+#: simulated subjects of the Newton prior that ``fpi-table3`` learns before its "newton + prior" rows
+#: (the tutorial and 9 adults drawn from run seed + 1000: never the default adult, which is held out)
+TABLE3_PRIOR_POPULATION = 10
 
 
 @dataclass(frozen=True)
@@ -102,7 +105,15 @@ def _joint(c: ExperimentConfig) -> ExperimentConfig:
     return dataclasses.replace(c, protocol=dataclasses.replace(c.protocol, success_criterion="joint"))
 
 
-def fpi_table3_rows() -> list[Row]:
+def _prior(prior_file: str) -> Callable[[ExperimentConfig], ExperimentConfig]:
+    def apply(c: ExperimentConfig) -> ExperimentConfig:
+        return c.with_settings("newton", dataclasses.replace(c.settings("newton"), prior_file=prior_file))
+
+    return apply
+
+
+def fpi_table3_rows(newton_prior: str | None = None) -> list[Row]:
+    """The rows of ``fpi-table3``; with ``newton_prior`` (a prior file) also "newton + prior" rows."""
     rows: list[Row] = []
     for tuner in TABLE3_TUNERS:
         if tuner not in registry.names():
@@ -110,6 +121,9 @@ def fpi_table3_rows() -> list[Row]:
         for noise in NOISE_PRESETS:
             rows.append(Row(f"{tuner}-{noise}", tuner, noise, tuner, paper=FPI_TABLE3.get((tuner, noise))))
         rows.append(Row(f"{tuner}-none-joint", tuner, "none", f"{tuner} (joint rule)", _joint))
+        if tuner == "newton" and newton_prior is not None:
+            for noise in NOISE_PRESETS:
+                rows.append(Row(f"newton-prior-{noise}", "newton", noise, "newton + prior", _prior(newton_prior)))
     return rows
 
 
@@ -180,8 +194,10 @@ def run_table(
         raise ValueError(f"table {table!r} is not one of {', '.join(TABLES)}")
     out = Path(out_dir)
     results = []
+    prior: Path | None = None
     if table == "fpi-table3":
-        rows = fpi_table3_rows()
+        prior = _newton_prior(base, out, factory) if "newton" in registry.names() else None
+        rows = fpi_table3_rows(None if prior is None else str(prior))
     elif table == "fpi-table2":
         rows = fpi_table2_rows()
     else:
@@ -192,6 +208,9 @@ def run_table(
         summary = run_experiment(cfg, run_dir, factory, on_trial=_tag(on_trial, row.key))
         summary["run_dir"] = str(run_dir)
         results.append(row_result(row, summary))
+    notes = []
+    if table == "fpi-table3" and prior is not None:
+        notes.append(_prior_note(prior, base))
     doc = {
         "table": table,
         "subject": base.subject if base.mass_kg is None else f"{base.subject} {base.mass_kg:g} kg {base.height_m} m",
@@ -201,6 +220,7 @@ def run_table(
         "rows": results,
         "markdown": str(out / f"{table}.md"),
         "figure": str(out / f"{table}.png"),
+        "notes": notes,
     }
     write_text_atomic(out / f"{table}.md", markdown(doc))
     write_figure(out / f"{table}.png", doc)
@@ -220,6 +240,34 @@ def _supplemental_value(
     run_dir = out / "supplemental-source"
     run_experiment(cfg, run_dir, factory, on_trial=_tag(on_trial, "supplemental-source"))
     return run_dir / "trials" / "trial_0000_value.json"
+
+
+def _newton_prior(base: ExperimentConfig, out: Path, factory: SimulatorFactory) -> Path:
+    """The population prior of the "newton + prior" rows (learnt once per table directory, on
+    ``TABLE3_PRIOR_POPULATION`` subjects drawn from run seed ``base.seed + 1000``)."""
+    path = out / "newton-prior.json"
+    if not path.exists():
+        from kneetune.tuners.registry import PretrainRequest
+        from kneetune.tuning.prior import pretrain_prior
+
+        out.mkdir(parents=True, exist_ok=True)
+        base_cfg = dataclasses.replace(base, tuner="newton")
+        pretrain_prior(base_cfg.settings("newton"), PretrainRequest(
+            out=str(path), population=TABLE3_PRIOR_POPULATION, seed=base.seed + 1000, backend=base.backend,
+            experiment=base_cfg), factory)
+    return path
+
+
+def _prior_note(path: Path, base: ExperimentConfig) -> str:
+    from kneetune.fileio import read_json
+    from kneetune.tuning.prior import held_out
+
+    doc = read_json(path, "Newton prior file")
+    pop = doc.get("population", [])
+    inside = not held_out(doc, base.subject, base.mass_kg, base.height_m)
+    return (f"newton + prior: learnt from {len(pop)} simulated subjects (the tutorial and {len(pop) - 1} adults drawn "
+            f"over the mass and height range, seed {doc.get('seed')}; `{path.name}`); this table's subject is "
+            + ("**in** the population." if inside else "held out (not in the population)."))
 
 
 def _tag(cb: Callable[[str, dict[str, Any]], None] | None, tag: str) -> Callable[[dict[str, Any]], None] | None:
@@ -259,6 +307,9 @@ def markdown(doc: dict[str, Any]) -> str:
     lines.append("")
     if any(r["noise"] == "human" and r["paper"] for r in doc["rows"]):
         lines.append(f"Paper figures for human variability: {_TF}.")
+    for note in doc.get("notes", []):
+        lines.append("")
+        lines.append(note)
     return "\n".join(lines) + "\n"
 
 
