@@ -29,6 +29,7 @@ COVERED: tuple[tuple[str, ...], ...] = (
 PART2: tuple[tuple[str, ...], ...] = (
     ("tune",), ("demo",), ("reproduce",), ("bench", "tuners"), ("bench", "tuning"),
     ("leg", "run"), ("leg", "check"), ("bench", "leg"), ("motion", "sweep-theta"), ("pretrain",),
+    ("rl", "train"), ("rl", "evaluate"),
 )
 
 

@@ -1,0 +1,47 @@
+"""Deep RL (the rl extra): an SB3 smoke test of a few hundred environment steps, then an evaluation."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneetune.tuning.config import ExperimentConfig
+from kneetune.tuning.rl import RLConfig
+
+from .fakes import fake_factory
+
+
+def test_rl_settings_are_checked() -> None:
+    with pytest.raises(ValueError, match="algo 'dqn'"):
+        RLConfig(algo="dqn")
+    with pytest.raises(ValueError, match="timesteps"):
+        RLConfig(timesteps=0)
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo"])
+def test_sb3_trains_a_few_hundred_steps_and_the_policy_tunes_new_trials(tmp_path: Path, algo: str) -> None:
+    pytest.importorskip("stable_baselines3")
+    from kneetune.tuning.rl import PolicyTuner, evaluate, load_policy, train
+
+    cfg = ExperimentConfig(backend="fake", trials=2, seed=5)
+    out = tmp_path / "policy.zip"
+    summary = train(RLConfig(algo=algo, timesteps=300, episode_cycles=30, seed=1), cfg, out, fake_factory)
+    assert summary["timesteps"] == 300 and summary["episodes"] >= 300 // 30
+    model = load_policy(out)
+    u = PolicyTuner(model).act(np.zeros((4, 2)), np.random.default_rng(0))
+    assert u.shape == (4, 3) and np.all(np.abs(u) <= 1.0)
+    short = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=25))
+    res = evaluate(out, short, fake_factory, tmp_path / "eval")
+    assert res["trials"] == 2 and len(res["per_trial"]) == 2
+    assert (tmp_path / "eval" / "summary.json").exists()
+
+
+def test_a_missing_policy_file_is_one_clear_error(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from kneetune.tuning.rl import load_policy
+
+    with pytest.raises(ValueError, match="does not exist"):
+        load_policy(tmp_path / "none.zip")
