@@ -58,10 +58,9 @@ class TPEOptimiser:
     """optuna's TPE through ask / add_trial (an :class:`~kneetune.tuners.blackbox.AskTell`)."""
 
     def __init__(self, config: BOConfig, lo: Array, hi: Array, seed: int) -> None:
-        try:
-            import optuna
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ValueError(f"--tuner bo needs optuna: pip install optuna ({exc})") from None
+        from kneetune.extras import import_optional
+
+        optuna = import_optional("optuna", extra="baselines", needed_for="--tuner bo")
         self.optuna: Any = optuna
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         with warnings.catch_warnings():

@@ -56,10 +56,9 @@ class CMAOptimiser:
     """pycma's ask/tell, one candidate at a time (an :class:`~kneetune.tuners.blackbox.AskTell`)."""
 
     def __init__(self, config: CMAESConfig, lo: Array, hi: Array, seed: int) -> None:
-        try:
-            import cma
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ValueError(f"--tuner cmaes needs the cma package: pip install cma ({exc})") from None
+        from kneetune.extras import import_optional
+
+        cma = import_optional("cma", extra="baselines", needed_for="--tuner cmaes")
         opts: dict[str, Any] = {"seed": seed, "verbose": -9, "verb_log": 0, "verb_disp": 0,
                                 "tolx": 1e-9, "tolfun": 0, "tolflatfitness": 10**9, "maxiter": 10**9}
         if config.popsize:

@@ -88,7 +88,10 @@ def train(rl: RLConfig, cfg: ExperimentConfig, out: str | Path,
           factory: SimulatorFactory | None = None) -> dict[str, Any]:
     """Train an SB3 policy on ``cfg``'s subject, backend and noise and save it to ``out`` (a .zip)."""
     sb3 = _sb3()
+    import torch
     from stable_baselines3.common.monitor import Monitor
+
+    torch.set_num_threads(1)  # small networks: one thread is fastest, and the simulator needs the other core
 
     from kneetune.report.atomic import write_atomic
 
@@ -97,8 +100,15 @@ def train(rl: RLConfig, cfg: ExperimentConfig, out: str | Path,
     env.reset(seed=rl.seed)
     env.action_space.seed(rl.seed)
     policy_kwargs = {"net_arch": [rl.hidden, rl.hidden]}
+    kwargs: dict[str, Any] = {}
+    if rl.algo == "ppo":  # a rollout of at most the whole run (SB3's default is 2048 steps)
+        n = min(2048, rl.timesteps)
+        kwargs["n_steps"] = n
+        kwargs["batch_size"] = max(b for b in range(1, min(64, n) + 1) if n % b == 0)
+    else:
+        kwargs["learning_starts"] = min(100, rl.timesteps // 2)
     algo = sb3.SAC if rl.algo == "sac" else sb3.PPO
-    model = algo("MlpPolicy", env, seed=rl.seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs)
+    model = algo("MlpPolicy", env, seed=rl.seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs, **kwargs)
     model.learn(total_timesteps=rl.timesteps)
     import io
 
