@@ -428,7 +428,8 @@ def load_prior(path: str) -> ModelPrior:
 class NewtonTuner:
     """The joint Newton tuner (a :class:`~kneetune.tuners.base.Tuner`)."""
 
-    def __init__(self, config: NewtonConfig, tolerance: Array, prior: ModelPrior | None = None) -> None:
+    def __init__(self, config: NewtonConfig, tolerance: Array, prior: ModelPrior | None = None, *,
+                 offset_bounds: tuple[Array, Array] | None = None) -> None:
         tol = np.asarray(tolerance, dtype=float)
         if tol.shape != (N_PHASES, N_STATE) or np.any(tol <= 0):
             raise ValueError(f"tolerance must be 4 x 2 positive values, got {tol!r}")
@@ -441,6 +442,10 @@ class NewtonTuner:
         self.model = ResponseModel(c.structure, c.prior_sd, c.noise_sd, c.forgetting, c.noise_memory,
                                    c.noise_sd_floor, intercept=self.level, intercept_sd=c.intercept_sd)
         self.s = np.zeros(N_U)  #: level model: impedance offset from the initial one [maximum steps]
+        #: the admissible range as offsets from the initial impedance (the environment clips there), if known
+        lo, hi = offset_bounds if offset_bounds is not None else (np.full(N_U, -np.inf), np.full(N_U, np.inf))
+        self.s_lo: Array = np.asarray(lo, dtype=float)
+        self.s_hi: Array = np.asarray(hi, dtype=float)
         self.has_prior = prior is not None
         if prior is not None:
             self.model.load_prior(prior)
@@ -489,7 +494,7 @@ class NewtonTuner:
         if not np.all(np.isfinite(u)):
             return
         if self.level:
-            self.s += u  # FPI eq. (3): the impedance accumulates the actions
+            self.s = np.clip(self.s + u, self.s_lo, self.s_hi)  # FPI eq. (3), clipped to the range
             return
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(zn))):
             return
@@ -578,7 +583,13 @@ def build(config: NewtonConfig, ctx: BuildContext) -> Tuner:
         if key not in ctx.cache:
             ctx.cache[key] = load_prior(config.prior_file)
         prior = ctx.cache[key]
-    return NewtonTuner(config, ctx.problem.tolerance(), prior)
+    bounds = None
+    if ctx.initial is not None:
+        step = ctx.problem.max_step().reshape(N_U)
+        i0 = ctx.initial.to_array().reshape(N_U)
+        r = ctx.problem.impedance_range
+        bounds = ((r.low().reshape(N_U) - i0) / step, (r.high().reshape(N_U) - i0) / step)
+    return NewtonTuner(config, ctx.problem.tolerance(), prior, offset_bounds=bounds)
 
 
 def artefacts(tuner: Tuner) -> dict[str, Any]:
