@@ -28,7 +28,8 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["walk", "--cycle", "3"], "no such option --cycle (did you mean --cycles?)"),
         (["walk", "extra"], "unexpected argument 'extra' for kneetune walk"),
         (["nosuch"],
-         "no such command 'nosuch'; kneetune has bench, demo, leg, motion, pretrain, reproduce, rl, subject, tune, walk"),
+         "no such command 'nosuch'; kneetune has bench, demo, leg, motion, pretrain, reproduce, rl, subject, "
+         "tune, walk"),
         (["bench", "nosuch"], "no such command 'nosuch'; kneetune bench has all, engines, leg, qp"),
         (["--bogus"], "no such option --bogus; kneetune accepts --version"),
         (["subject", "search", "--generations", "0"], "--generations 0 is outside [1, 1000]"),
