@@ -19,7 +19,7 @@ from tests.tuning.fakes import fake_factory
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "tuning"
 
 
-@pytest.mark.parametrize("path", sorted(p for p in CONFIGS.glob("*.toml") if not p.name.startswith("target")))
+@pytest.mark.parametrize("path", sorted(p for p in CONFIGS.rglob("*.toml") if not p.name.startswith("target")))
 def test_shipped_configs_load(path: Path) -> None:
     assert isinstance(load_config(path), ExperimentConfig)
 
@@ -125,6 +125,7 @@ def test_cli_tune_json(tmp_path: Path, fake_backend: None) -> None:
         "success_rate",
         "tuning_cycles_mean",
         "tuning_cycles_std",
+        "tuner_failures",
         "per_trial",
     }
     assert obj["criterion"] == "phase" and obj["protocol"]["success_required"] == 8
@@ -139,6 +140,7 @@ def test_cli_tune_json(tmp_path: Path, fake_backend: None) -> None:
         "rms_duration_error_pct_initial",
         "rms_duration_error_pct_final",
         "phase_converged_cycle",
+        "tuner_failures",
     }
     assert set(obj["per_trial"][0]["phase_converged_cycle"]) == {"STF", "STE", "SWF", "SWE"}
 
@@ -174,7 +176,7 @@ def test_supplemental_value_round_trip(tmp_path: Path) -> None:
     s = run_experiment(cfg, tmp_path / "second", fake_factory)
     assert s["trials"] == 3 and s["label"] == "fpi-incremental-per-supp"
     bad = tmp_path / "bad.json"
-    bad.write_text('{"phases": [1, 2]}')
+    bad.write_text('{"tuner": "fpi-batch", "phases": [1, 2]}')
     with pytest.raises(ValueError, match="4 phase value functions"):
         run_experiment(_cfg().with_settings("fpi", replace(fpi, supplemental_file=str(bad))), tmp_path / "third",
                        fake_factory)

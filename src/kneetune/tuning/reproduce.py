@@ -12,7 +12,8 @@ Tables (``TABLES``):
   5 %/10 %, actuator 5 %/10 %, human variability), one row per registered
   tuner that the table names (FPI, GPI, NFQCA, dHDP, and kneetune's own),
   plus a noise-free row per tuner under the ``joint`` success rule
-  (kneetune's first reading), reported beside the default;
+  (kneetune's first reading), reported beside the default, and a
+  noise-free dHDP row with the authors' adaptive action magnitude;
 * ``fpi-table2``: FPI batch mode, fixed and adaptive batch sizes;
 * ``fpi-table4``: FPI incremental mode, ER, PER and PER with a supplemental
   value trained, as in the paper, by one batch-mode trial ((A)(A)(A)(A),
@@ -23,15 +24,24 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from kneetune.report.atomic import write_atomic, write_text_atomic
+from kneetune.report.atomic import check_output_dir, write_atomic, write_text_atomic
 from kneetune.tuners import registry
 from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import SimulatorFactory, run_experiment
+from kneetune.tuning.experiment import (
+    ProgressReport,
+    RunInterrupted,
+    SimulatorFactory,
+    check_inputs,
+    check_run_dir,
+    finished_trials,
+    run_experiment,
+)
 from kneetune.tuning.noise import NOISE_PRESETS
 from kneetune.tuning.stats import mean_interval, wilson_interval
 
@@ -112,6 +122,12 @@ def _prior(prior_file: str) -> Callable[[ExperimentConfig], ExperimentConfig]:
     return apply
 
 
+def _dhdp_adaptive(c: ExperimentConfig) -> ExperimentConfig:
+    """dHDP with the authors' adaptive action magnitude: a 10 % step scaled by f in [0.01, 1]."""
+    c = c.with_settings("dhdp", dataclasses.replace(c.settings("dhdp"), adaptive_action=True))
+    return dataclasses.replace(c, step=dataclasses.replace(c.step, basis="reference", fraction=0.10))
+
+
 def fpi_table3_rows(newton_prior: str | None = None) -> list[Row]:
     """The rows of ``fpi-table3``; with ``newton_prior`` (a prior file) also "newton + prior" rows."""
     rows: list[Row] = []
@@ -121,6 +137,8 @@ def fpi_table3_rows(newton_prior: str | None = None) -> list[Row]:
         for noise in NOISE_PRESETS:
             rows.append(Row(f"{tuner}-{noise}", tuner, noise, tuner, paper=FPI_TABLE3.get((tuner, noise))))
         rows.append(Row(f"{tuner}-none-joint", tuner, "none", f"{tuner} (joint rule)", _joint))
+        if tuner == "dhdp":
+            rows.append(Row("dhdp-none-adaptive", "dhdp", "none", "dhdp (adaptive action)", _dhdp_adaptive))
         if tuner == "newton" and newton_prior is not None:
             for noise in NOISE_PRESETS:
                 rows.append(Row(f"newton-prior-{noise}", "newton", noise, "newton + prior", _prior(newton_prior)))
@@ -181,6 +199,80 @@ def row_result(row: Row, summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class PlannedRun:
+    """One experiment of a table, in the order the table runs them."""
+
+    key: str  #: directory name under the table's directory
+    config: ExperimentConfig
+    run_dir: Path
+    row: Row | None  #: None for the run that trains FPI Table IV's supplemental value
+    table_input: str = ""  #: an input file written earlier by the table itself (supplemental value, Newton prior)
+
+
+def table_rows(table: str, supplemental_file: str = "", newton_prior: str | None = None) -> list[Row]:
+    """The rows of ``table`` (``supplemental_file``: FPI Table IV's supplemental value;
+    ``newton_prior``: the prior file of fpi-table3's "newton + prior" rows)."""
+    if table not in TABLES:
+        raise ValueError(f"table {table!r} is not one of {', '.join(TABLES)}")
+    if table == "fpi-table3":
+        return fpi_table3_rows(newton_prior)
+    if table == "fpi-table2":
+        return fpi_table2_rows()
+    return fpi_table4_rows(supplemental_file)
+
+
+def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path) -> list[PlannedRun]:
+    """Every experiment of ``table`` with its config and directory (every config validated)."""
+    out = Path(out_dir)
+    plan: list[PlannedRun] = []
+    supplemental = ""
+    prior = str(newton_prior_path(out)) if table == "fpi-table3" and "newton" in registry.names() else None
+    if table == "fpi-table4":
+        source = _supplemental_source(base)
+        run_dir = out / "supplemental-source"
+        plan.append(PlannedRun("supplemental-source", source, run_dir, None))
+        supplemental = str(run_dir / "trials" / "trial_0000_value.json")
+    for row in table_rows(table, supplemental, prior):
+        table_input = supplemental if supplemental and "supp" in row.key else ""
+        if prior is not None and row.key.startswith("newton-prior-"):
+            table_input = prior
+        plan.append(PlannedRun(row.key, row.config(base), out / row.key, row, table_input=table_input))
+    return plan
+
+
+def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: str = "output directory") -> int:
+    """Before any work: the table's files and every row's run directory (:func:`check_run_dir`)
+    and inputs; returns the number of trials the table holds in all."""
+    out = Path(out_dir)
+    check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
+    total = 0
+    for run in plan_table(table, base, out):
+        if not run.table_input or Path(run.table_input).exists():
+            check_inputs(run.config)
+        check_run_dir(run.config, run.run_dir, what)
+        total += run.config.trials
+    return total
+
+
+def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path) -> int:
+    """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
+    return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir))
+
+
+def offset_progress(report: ProgressReport | None, offset: int, total: int) -> ProgressReport | None:
+    """``report`` for one experiment among several: ``offset`` trials finished before it, ``total`` in all."""
+    if report is None:
+        return None
+    call = report
+
+    def update(finished: int, of: int) -> None:
+        del of
+        call(offset + finished, total)
+
+    return update
+
+
 def run_table(
     table: str,
     base: ExperimentConfig,
@@ -188,29 +280,31 @@ def run_table(
     factory: SimulatorFactory,
     *,
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
+    on_progress: ProgressReport | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) every row of ``table`` and write ``table.md``, ``table.json`` and ``table.png``."""
-    if table not in TABLES:
-        raise ValueError(f"table {table!r} is not one of {', '.join(TABLES)}")
+    """Run (or resume) every row of ``table`` and write ``table.md``, ``table.json`` and ``table.png``.
+
+    Every row's directory and input is checked before the first trial
+    (:func:`check_table`); ``on_progress(finished, total)`` counts the table's
+    trials.  Ctrl-C raises :class:`RunInterrupted` with the trials kept.
+    """
     out = Path(out_dir)
+    total = check_table(table, base, out)
     results = []
-    prior: Path | None = None
-    if table == "fpi-table3":
-        prior = _newton_prior(base, out, factory) if "newton" in registry.names() else None
-        rows = fpi_table3_rows(None if prior is None else str(prior))
-    elif table == "fpi-table2":
-        rows = fpi_table2_rows()
-    else:
-        rows = fpi_table4_rows(str(_supplemental_value(base, out, factory, on_trial)))
-    for row in rows:
-        cfg = row.config(base)
-        run_dir = out / row.key
-        summary = run_experiment(cfg, run_dir, factory, on_trial=_tag(on_trial, row.key))
-        summary["run_dir"] = str(run_dir)
-        results.append(row_result(row, summary))
-    notes = []
-    if table == "fpi-table3" and prior is not None:
-        notes.append(_prior_note(prior, base))
+    before = 0
+    prior = newton_prior_path(out) if table == "fpi-table3" and "newton" in registry.names() else None
+    if prior is not None:
+        _newton_prior(base, prior, factory)
+    for run in plan_table(table, base, out):
+        try:
+            summary = run_experiment(run.config, run.run_dir, factory, on_trial=_tag(on_trial, run.key),
+                                     on_progress=offset_progress(on_progress, before, total))
+        except RunInterrupted:
+            raise RunInterrupted(out, table_finished(table, base, out), total) from None
+        before += run.config.trials
+        if run.row is not None:
+            summary["run_dir"] = str(run.run_dir)
+            results.append(row_result(run.row, summary))
     doc = {
         "table": table,
         "subject": base.subject if base.mass_kg is None else f"{base.subject} {base.mass_kg:g} kg {base.height_m} m",
@@ -220,32 +314,41 @@ def run_table(
         "rows": results,
         "markdown": str(out / f"{table}.md"),
         "figure": str(out / f"{table}.png"),
-        "notes": notes,
+        "notes": [] if prior is None else [_prior_note(prior, base)],
     }
     write_text_atomic(out / f"{table}.md", markdown(doc))
     write_figure(out / f"{table}.png", doc)
-    write_text_atomic(out / f"{table}.json", json.dumps(doc, indent=1))
+    write_text_atomic(out / f"{table}.json", json.dumps(_finite(doc), indent=1, allow_nan=False))
     return doc
 
 
-def _supplemental_value(
-    base: ExperimentConfig, out: Path, factory: SimulatorFactory,
-    on_trial: Callable[[str, dict[str, Any]], None] | None,
-) -> Path:
-    """The supplemental value of FPI Table IV: one trial of batch (A)(A)(A)(A), N_b = 20
-    (run seed ``base.seed + 1000``, so it is not one of the table's trials)."""
-    cfg = _fpi(mode="batch", batch_size=20, batch_size_max=20, adaptive=False, prioritized=False,
-               supplemental_file=None)(dataclasses.replace(base, tuner="fpi", noise="none", trials=1,
-                                                           seed=base.seed + 1000))
-    run_dir = out / "supplemental-source"
-    run_experiment(cfg, run_dir, factory, on_trial=_tag(on_trial, "supplemental-source"))
-    return run_dir / "trials" / "trial_0000_value.json"
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
 
 
-def _newton_prior(base: ExperimentConfig, out: Path, factory: SimulatorFactory) -> Path:
+def _supplemental_source(base: ExperimentConfig) -> ExperimentConfig:
+    """The run that trains FPI Table IV's supplemental value: one trial of batch (A)(A)(A)(A),
+    N_b = 20 (run seed ``base.seed + 1000``, so it is not one of the table's trials)."""
+    return _fpi(mode="batch", batch_size=20, batch_size_max=20, adaptive=False, prioritized=False,
+                supplemental_file=None)(dataclasses.replace(base, tuner="fpi", noise="none", trials=1,
+                                                            seed=base.seed + 1000))
+
+
+def newton_prior_path(out: Path) -> Path:
+    """Where ``fpi-table3`` keeps the prior of its "newton + prior" rows."""
+    return out / "newton-prior.json"
+
+
+def _newton_prior(base: ExperimentConfig, path: Path, factory: SimulatorFactory) -> Path:
     """The population prior of the "newton + prior" rows (learnt once per table directory, on
     ``TABLE3_PRIOR_POPULATION`` subjects drawn from run seed ``base.seed + 1000``)."""
-    path = out / "newton-prior.json"
+    out = path.parent
     if not path.exists():
         from kneetune.tuners.registry import PretrainRequest
         from kneetune.tuning.prior import pretrain_prior
