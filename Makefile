@@ -3,12 +3,14 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# the rl extra (SB3 + torch, ~5 GB with PyPI's CUDA torch) on top of .venv: `make test` needs it, `make demo` not
+STAMP_RL := $(VENV)/.installed-rl
 # the hardware environment: the opensourceleg SDK pins numpy < 2, opensim needs >= 2.1
 VENV_OSL := .venv-osl
 PY_OSL := $(VENV_OSL)/bin/python
 STAMP_OSL := $(VENV_OSL)/.installed
 
-.PHONY: demo test test-all bench lint typecheck clean osl
+.PHONY: demo test test-all bench lint typecheck clean osl rl
 
 $(STAMP): requirements.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,6 +18,12 @@ $(STAMP): requirements.lock pyproject.toml
 	$(PY) -m pip install -q -r requirements.lock
 	$(PY) -m pip install -q --no-deps -e .
 	touch $(STAMP)
+
+$(STAMP_RL): $(STAMP) requirements-rl.lock
+	$(PY) -m pip install -q -r requirements.lock -r requirements-rl.lock
+	touch $(STAMP_RL)
+
+rl: $(STAMP_RL)
 
 $(STAMP_OSL): requirements-osl.lock pyproject.toml
 	test -x $(PY_OSL) || $(PYTHON) -m venv $(VENV_OSL)
@@ -29,11 +37,11 @@ osl: $(STAMP_OSL)
 demo: $(STAMP)
 	$(PY) -m kneetune.cli.main demo
 
-test: $(STAMP) $(STAMP_OSL)
+test: $(STAMP) $(STAMP_RL) $(STAMP_OSL)
 	$(PY) -m pytest -q
 	$(PY_OSL) -m pytest -q tests/hardware
 
-test-all: $(STAMP) $(STAMP_OSL)
+test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL)
 	$(PY) -m pytest -q -m ""
 	$(PY_OSL) -m pytest -q -m "" tests/hardware
 

@@ -19,6 +19,14 @@ def require_backend(name: str) -> None:
         pytest.skip(f"backend {name!r} is not installed")
 
 
+def require_extra(module: str, extra: str) -> None:
+    """Skip when an optional extra is missing, except in CI, whose `make test` installs it."""
+    if importlib.util.find_spec(module) is None:
+        if os.environ.get("CI"):
+            pytest.fail(f"{module!r} (the {extra} extra) is not installed in CI")
+        pytest.skip(f"{module!r} (the {extra} extra) is not installed")
+
+
 @pytest.fixture(scope="session")
 def tutorial():
     return make_subject("tutorial")
