@@ -37,6 +37,8 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("bench", "leg"),
     ("motion", "sweep-theta"),
     ("pretrain",),
+    ("rl", "train"),
+    ("rl", "evaluate"),
     ("bench", "tuning-engines"),
     ("track",),
     ("bench", "continuous"),

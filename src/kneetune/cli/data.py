@@ -58,12 +58,11 @@ def collect(
 ) -> None:
     """Walk N impedance updates of a behaviour policy in simulation and write the samples (x, u, g, x')."""
     from kneetune.cli.tune import simulator_factory
+    from kneetune.tuners import registry
     from kneetune.tuners.pice import pice_experiment
     from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
     from kneetune.tuning.dataset import collect as collect_samples
     from kneetune.tuning.dataset import write_dataset
-
-    from kneetune.tuners import registry
 
     if behavior != "random" and behavior not in registry.names():
         fail(f"--behavior {behavior!r} is not random or one of {', '.join(registry.names())}")

@@ -89,6 +89,9 @@ FPI_TABLE3: dict[tuple[str, str], PaperFigure] = {
 
 #: tuners named by FPI Table III, then kneetune's own and the black-box baselines (rows where registered)
 TABLE3_TUNERS = ("fpi", "gpi", "nfqca", "dhdp", "newton", "cmaes", "bo")
+#: simulated subjects of the Newton prior that ``fpi-table3`` learns before its "newton + prior" rows
+#: (the tutorial and 9 adults drawn from run seed + 1000: never the default adult, which is held out)
+TABLE3_PRIOR_POPULATION = 10
 
 
 @dataclass(frozen=True)
@@ -117,13 +120,21 @@ def _joint(c: ExperimentConfig) -> ExperimentConfig:
     return dataclasses.replace(c, protocol=dataclasses.replace(c.protocol, success_criterion="joint"))
 
 
+def _prior(prior_file: str) -> Callable[[ExperimentConfig], ExperimentConfig]:
+    def apply(c: ExperimentConfig) -> ExperimentConfig:
+        return c.with_settings("newton", dataclasses.replace(c.settings("newton"), prior_file=prior_file))
+
+    return apply
+
+
 def _dhdp_adaptive(c: ExperimentConfig) -> ExperimentConfig:
     """dHDP with the authors' adaptive action magnitude: a 10 % step scaled by f in [0.01, 1]."""
     c = c.with_settings("dhdp", dataclasses.replace(c.settings("dhdp"), adaptive_action=True))
     return dataclasses.replace(c, step=dataclasses.replace(c.step, basis="reference", fraction=0.10))
 
 
-def fpi_table3_rows() -> list[Row]:
+def fpi_table3_rows(newton_prior: str | None = None) -> list[Row]:
+    """The rows of ``fpi-table3``; with ``newton_prior`` (a prior file) also "newton + prior" rows."""
     rows: list[Row] = []
     for tuner in TABLE3_TUNERS:
         if tuner not in registry.names():
@@ -133,6 +144,9 @@ def fpi_table3_rows() -> list[Row]:
         rows.append(Row(f"{tuner}-none-joint", tuner, "none", f"{tuner} (joint rule)", _joint))
         if tuner == "dhdp":
             rows.append(Row("dhdp-none-adaptive", "dhdp", "none", "dhdp (adaptive action)", _dhdp_adaptive))
+        if tuner == "newton" and newton_prior is not None:
+            for noise in NOISE_PRESETS:
+                rows.append(Row(f"newton-prior-{noise}", "newton", noise, "newton + prior", _prior(newton_prior)))
     return rows
 
 
@@ -201,17 +215,18 @@ class PlannedRun:
     config: ExperimentConfig
     run_dir: Path
     row: Row | None  #: None for the run that trains FPI Table IV's supplemental value
-    needs_table_input: bool = False  #: its input file is written by an earlier run of the table
+    table_input: str = ""  #: an input file written earlier by the table itself (supplemental value, Newton prior)
 
 
-def table_rows(table: str, supplemental_file: str = "") -> list[Row]:
-    """The rows of ``table`` (``supplemental_file``: FPI Table IV's supplemental value)."""
+def table_rows(table: str, supplemental_file: str = "", newton_prior: str | None = None) -> list[Row]:
+    """The rows of ``table`` (``supplemental_file``: FPI Table IV's supplemental value;
+    ``newton_prior``: the prior file of fpi-table3's "newton + prior" rows)."""
     if table not in TABLES or table in TRACK_TABLES:
         raise ValueError(f"table {table!r} is not one of {', '.join(t for t in TABLES if t not in TRACK_TABLES)}")
     if table in PICE_TABLES:
         raise ValueError(f"table {table!r} is a PICE table; its runs are planned by kneetune.tuning.reproduce_pice")
     if table == "fpi-table3":
-        return fpi_table3_rows()
+        return fpi_table3_rows(newton_prior)
     if table == "fpi-table2":
         return fpi_table2_rows()
     return fpi_table4_rows(supplemental_file)
@@ -222,14 +237,17 @@ def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path) -> list[
     out = Path(out_dir)
     plan: list[PlannedRun] = []
     supplemental = ""
+    prior = str(newton_prior_path(out)) if table == "fpi-table3" and "newton" in registry.names() else None
     if table == "fpi-table4":
         source = _supplemental_source(base)
         run_dir = out / "supplemental-source"
         plan.append(PlannedRun("supplemental-source", source, run_dir, None))
         supplemental = str(run_dir / "trials" / "trial_0000_value.json")
-    for row in table_rows(table, supplemental):
-        plan.append(PlannedRun(row.key, row.config(base), out / row.key, row,
-                               needs_table_input=bool(supplemental) and "supp" in row.key))
+    for row in table_rows(table, supplemental, prior):
+        table_input = supplemental if supplemental and "supp" in row.key else ""
+        if prior is not None and row.key.startswith("newton-prior-"):
+            table_input = prior
+        plan.append(PlannedRun(row.key, row.config(base), out / row.key, row, table_input=table_input))
     return plan
 
 
@@ -248,7 +266,7 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
         return pice_table_trials(table, base)
     total = 0
     for run in plan_table(table, base, out):
-        if not run.needs_table_input or Path(run.config.settings("fpi").supplemental_file or "").exists():
+        if not run.table_input or Path(run.table_input).exists():
             check_inputs(run.config)
         check_run_dir(run.config, run.run_dir, what)
         total += run.config.trials
@@ -305,6 +323,9 @@ def run_table(
         return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
     results = []
     before = 0
+    prior = newton_prior_path(out) if table == "fpi-table3" and "newton" in registry.names() else None
+    if prior is not None:
+        _newton_prior(base, prior, factory)
     for run in plan_table(table, base, out):
         try:
             summary = run_experiment(run.config, run.run_dir, factory, on_trial=_tag(on_trial, run.key),
@@ -324,6 +345,7 @@ def run_table(
         "rows": results,
         "markdown": str(out / f"{table}.md"),
         "figure": str(out / f"{table}.png"),
+        "notes": [] if prior is None else [_prior_note(prior, base)],
     }
     write_text_atomic(out / f"{table}.md", markdown(doc))
     write_figure(out / f"{table}.png", doc)
@@ -347,6 +369,39 @@ def _supplemental_source(base: ExperimentConfig) -> ExperimentConfig:
     return _fpi(mode="batch", batch_size=20, batch_size_max=20, adaptive=False, prioritized=False,
                 supplemental_file=None)(dataclasses.replace(base, tuner="fpi", noise="none", trials=1,
                                                             seed=base.seed + 1000))
+
+
+def newton_prior_path(out: Path) -> Path:
+    """Where ``fpi-table3`` keeps the prior of its "newton + prior" rows."""
+    return out / "newton-prior.json"
+
+
+def _newton_prior(base: ExperimentConfig, path: Path, factory: SimulatorFactory) -> Path:
+    """The population prior of the "newton + prior" rows (learnt once per table directory, on
+    ``TABLE3_PRIOR_POPULATION`` subjects drawn from run seed ``base.seed + 1000``)."""
+    out = path.parent
+    if not path.exists():
+        from kneetune.tuners.registry import PretrainRequest
+        from kneetune.tuning.prior import pretrain_prior
+
+        out.mkdir(parents=True, exist_ok=True)
+        base_cfg = dataclasses.replace(base, tuner="newton")
+        pretrain_prior(base_cfg.settings("newton"), PretrainRequest(
+            out=str(path), population=TABLE3_PRIOR_POPULATION, seed=base.seed + 1000, backend=base.backend,
+            experiment=base_cfg), factory)
+    return path
+
+
+def _prior_note(path: Path, base: ExperimentConfig) -> str:
+    from kneetune.fileio import read_json
+    from kneetune.tuning.prior import held_out
+
+    doc = read_json(path, "Newton prior file")
+    pop = doc.get("population", [])
+    inside = not held_out(doc, base.subject, base.mass_kg, base.height_m)
+    return (f"newton + prior: learnt from {len(pop)} simulated subjects (the tutorial and {len(pop) - 1} adults drawn "
+            f"over the mass and height range, seed {doc.get('seed')}; `{path.name}`); this table's subject is "
+            + ("**in** the population." if inside else "held out (not in the population)."))
 
 
 def _tag(cb: Callable[[str, dict[str, Any]], None] | None, tag: str) -> Callable[[dict[str, Any]], None] | None:
@@ -386,6 +441,9 @@ def markdown(doc: dict[str, Any]) -> str:
     lines.append("")
     if any(r["noise"] == "human" and r["paper"] for r in doc["rows"]):
         lines.append(f"Paper figures for human variability: {_TF}.")
+    for note in doc.get("notes", []):
+        lines.append("")
+        lines.append(note)
     return "\n".join(lines) + "\n"
 
 
