@@ -57,6 +57,8 @@ POSITIONAL: dict[tuple[str, ...], tuple[str, ...]] = {
     ("pretrain",): ("--tuner", "fpi", "--out", "artefact.json"),
     ("data", "collect"): ("--out", "d.parquet"),
     ("data", "validate"): ("d.parquet",),
+    ("rl", "train"): ("--out", "policy.zip"),
+    ("rl", "evaluate"): ("--policy", "policy.zip"),
 }
 
 

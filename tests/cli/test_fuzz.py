@@ -213,6 +213,11 @@ def _out(path: tuple[str, ...]) -> st.SearchStrategy[Case]:
         return _output_file("--out", ".parquet")
     if path == ("pretrain",):
         return _output_file("--out", ".json")
+    if path == ("rl", "train"):
+        return _output_file("--out", ".zip")
+    if path == ("rl", "evaluate"):
+        return st.sampled_from([Case(("--out", "afile"), {"afile": b"", "policy.zip": BINARY}),
+                                Case(("--out", "/proc/kneetune-fuzz"), {"policy.zip": BINARY})])
     return st.one_of(_output_file("--out", ".md"), st.just(Case(("--out", "B.md"), {"B.md": BINARY})))  # not text
 
 
@@ -228,7 +233,8 @@ BY_OPTION: dict[str, Any] = {
     "--tuner": lambda path: TEXT.filter(lambda s: s not in registry.names()).map(lambda s: Case(("--tuner", s))),
     "--address": lambda path: TEXT.map(lambda s: Case(("--address", s))),  # without --executor ray
     # the default tuner (fpi) has neither: any file is refused
-    "--policy": lambda path: _file_cases("--policy", "p.json", [b"{}", BINARY]),
+    "--policy": lambda path: _file_cases("--policy", "p.json", [b"{}", BINARY]) if path != ("rl", "evaluate")
+    else _file_cases("--policy", "p.zip", [b"", BINARY]),
     "--prior": lambda path: _file_cases("--prior", "p.json", [b"{}", BINARY]),
     "--export-osim": lambda path: _export_dir(),
     "--impedance": lambda path: _impedance(),

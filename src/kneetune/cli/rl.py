@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
-from kneetune.cli.common import print_json, user_errors
+from kneetune.cli.common import SUBJECT_HELP, SubjectName, fail, output_dir, output_file, print_json, user_errors
+from kneetune.cli.tune import NOISE_HELP, NoiseName
+from kneetune.sim.registry import BackendName
+from kneetune.tuning.config import MAX_SEED, MAX_TRIALS
 
-SUBJECT_HELP = "subject preset: tutorial (the papers' 1-kg walker) or adult (Winter's anthropometry)"
-NOISE_HELP = "none, sensor5, sensor10, actuator5, actuator10 or human"
+AlgoName = Literal["sac", "ppo"]  # tuning.rl.RLConfig.algo
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -24,26 +26,25 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 def rl_train(
     out: Annotated[Path, typer.Option(help="the trained policy to write (an SB3 .zip)")],
-    algo: Annotated[str, typer.Option(help="sac or ppo")] = "sac",
+    algo: Annotated[AlgoName, typer.Option(help="SB3 algorithm.")] = "sac",
     timesteps: Annotated[int, typer.Option(min=1, max=10**8, help="environment steps (gait cycles)")] = 20_000,
     episode_cycles: Annotated[int, typer.Option("--episode-cycles", min=1, max=100_000,
                                                 help="gait cycles per training episode")] = 100,
-    subject: Annotated[str, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    backend: Annotated[str, typer.Option(help="mujoco or opensim")] = "mujoco",
-    noise: Annotated[str, typer.Option(help=NOISE_HELP)] = "none",
-    seed: Annotated[int, typer.Option(min=0, max=2**31 - 1, help="training seed")] = 0,
+    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
+    noise: Annotated[NoiseName, typer.Option(help=NOISE_HELP)] = "none",
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="training seed")] = 0,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Train SAC or PPO on many simulated tuning trials (each episode a fresh initial impedance)."""
-    from kneetune.cli.common import output_file
     from kneetune.cli.tune import simulator_factory
     from kneetune.tuning.config import ExperimentConfig
     from kneetune.tuning.rl import RLConfig, _sb3, train
 
+    output_file(out, "--out")
     with user_errors():
         rl = RLConfig(algo=algo, timesteps=timesteps, episode_cycles=episode_cycles, seed=seed)
         cfg = ExperimentConfig(subject=subject, backend=backend, noise=noise)
-        output_file(out, "--out")
         _sb3()  # the extra is there, before any work
         summary = train(rl, cfg, out, simulator_factory(backend))
     if json_out:
@@ -54,12 +55,15 @@ def rl_train(
 
 def rl_evaluate(
     policy: Annotated[Path, typer.Option(help="a policy written by kneetune rl train")],
-    subject: Annotated[str, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    backend: Annotated[str, typer.Option(help="mujoco or opensim")] = "mujoco",
-    noise: Annotated[str, typer.Option(help=NOISE_HELP)] = "none",
-    trials: Annotated[int, typer.Option(min=1, max=100_000, help="trials")] = 30,
-    seed: Annotated[int, typer.Option(min=0, help="run seed (the initial impedances of kneetune tune)")] = 0,
-    max_cycles: Annotated[int | None, typer.Option("--max-cycles", help="gait cycles per trial")] = None,
+    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
+    noise: Annotated[NoiseName, typer.Option(help=NOISE_HELP)] = "none",
+    trials: Annotated[int, typer.Option(min=1, max=MAX_TRIALS, help="trials")] = 30,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="run seed (the initial impedances of kneetune tune)")]
+    = 0,
+    max_cycles: Annotated[int | None, typer.Option("--max-cycles", min=1, max=100_000,
+                                                   help="gait cycles per trial (default 500)",
+                                                   show_default=False)] = None,
     out: Annotated[Path | None, typer.Option(help="directory for summary.json")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
@@ -68,6 +72,9 @@ def rl_evaluate(
     from kneetune.tuning.config import ExperimentConfig, with_overrides
     from kneetune.tuning.rl import evaluate
 
+    if not policy.is_file():
+        fail(f"--policy {str(policy)!r} is not a file (a policy written by kneetune rl train)")
+    output_dir(out, "--out", files=("summary.json",))
     with user_errors():
         cfg = with_overrides(ExperimentConfig(subject=subject, backend=backend, noise=noise, trials=trials,
                                               seed=seed), protocol__max_cycles=max_cycles)
