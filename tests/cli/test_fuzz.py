@@ -226,6 +226,9 @@ BY_OPTION: dict[str, Any] = {
         st.sampled_from(["0", "-1", "1,nan", "inf", "1,,2", "100,-5"]),
     ).map(lambda s: Case(("--thetas", s))),
     "--data": lambda path: _file_cases("--data", "d.parquet", [BINARY, b"PAR1"]),
+    "--tuners": lambda path: st.one_of(TEXT.filter(lambda s: any(t not in registry.names() for t in s.split(","))),
+                                       st.sampled_from([",", "oracle", "fpi,oracle"]))
+    .map(lambda s: Case(("--tuners", s))),
     "--inject": lambda path: st.one_of(
         TEXT.filter(lambda s: "@" not in s),
         st.sampled_from(["nan-encoder@", "nan-encoder@soon", "nan-encoder@-1", "nan-encoder@nan", "bogus@1",

@@ -163,18 +163,29 @@ def bench_leg(
                                         help="FPI trials for the tuning comparison (0: skip)")] = 30,
     max_cycles: Annotated[int, typer.Option("--max-cycles", min=1, max=MAX_LEG_CYCLES,
                                             help="measured cycles per trial")] = 500,
+    tuners: Annotated[str, typer.Option(help="comma-separated registered tuners for the tuning comparison "
+                                             "(default: fpi, and newton where registered)", show_default=False)]
+    = "",
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
-    """Loop rate and p99 with a tuner process, fault reactions, FPI virtual leg vs direct (BENCHMARKS.md 'leg')."""
+    """Loop rate and p99 with a tuner process, fault reactions, tuners on the virtual leg vs direct (BENCHMARKS.md
+    'leg')."""
+    from kneetune.hardware.trial import leg_tuners
+
+    names = tuple(t for t in tuners.split(",") if t) if tuners else tuple(t for t in ("fpi", "newton")
+                                                                         if t in leg_tuners())
+    bad = [t for t in names if t not in leg_tuners()] or ([] if names else [tuners])
+    if bad:
+        fail(f"--tuners {tuners!r}: {bad[0]!r} is not one of {', '.join(leg_tuners())}")
     output_file(out, "--out", readable=True)
     _sdk()
     from kneetune.hardware.bench import run_leg_benchmark
 
     command = (f"kneetune bench leg --subject {subject} --seconds {seconds:g} --trials {trials} "
-               f"--max-cycles {max_cycles}")
+               f"--max-cycles {max_cycles} --tuners {','.join(names)}")
     with user_errors():
         res = run_leg_benchmark(out, subject=subject, seconds=seconds, trials=trials, max_cycles=max_cycles,
-                                command=command)
+                                command=command, tuners=names)
     if json_out:
         print_json(res)
         return

@@ -95,12 +95,12 @@ def fault_reactions(subject: str, at_s: float = 3.0, seed: int = 0) -> list[dict
 
 
 def tuning_comparison(subject: str, trials: int, *, max_cycles: int = 500, seed: int = 0,
-                      processes: bool = True) -> dict[str, Any]:
-    """Success of FPI on the episodic simulation, the direct leg and the virtual leg, same trials."""
+                      processes: bool = True, tuner: str = "fpi") -> dict[str, Any]:
+    """Success of ``tuner`` on the episodic simulation, the direct leg and the virtual leg, same trials."""
     from kneetune.sim.registry import make_simulator
     from kneetune.tuning.experiment import build_problem, build_subject, draw_initial_table, run_one
 
-    cfg = ExperimentConfig(tuner="fpi", subject=subject, seed=seed, trials=trials)
+    cfg = ExperimentConfig(tuner=tuner, subject=subject, seed=seed, trials=trials)
     cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=max_cycles))
     settings = LegSettings()
     sim = make_simulator("mujoco", build_subject(cfg), measure_intact=False)
@@ -117,7 +117,7 @@ def tuning_comparison(subject: str, trials: int, *, max_cycles: int = 500, seed:
             v = run_virtual_leg(cfg, settings, RunOptions(paced=False, trial=i))
             res["virtual_leg"].append((v["success"], v["tuning_cycles"]))
             same += int((v["success"], v["tuning_cycles"]) == (d.summary["success"], d.summary["tuning_cycles"]))
-    out: dict[str, Any] = {"subject": subject, "trials": trials, "max_cycles": max_cycles,
+    out: dict[str, Any] = {"tuner": tuner, "subject": subject, "trials": trials, "max_cycles": max_cycles,
                            "identical_direct_vs_virtual": same if processes else None}
     for key, rows in res.items():
         if not rows:
@@ -149,12 +149,12 @@ def leg_section(timing_rows: list[dict[str, Any]], faults: list[dict[str, Any]],
     for f in faults:
         ev = "; ".join(f"{t['source']}: {t['reason']}, {t['safe_within_ticks']}" for t in f["trips"]) or "none"
         lines.append(f"| {f['fault']} | {ev} | {f['stopped'] or '-'} |")
-    lines += ["", "FPI (batch, noise-free) on the same trials (same seeds and initial impedances): the episodic "
+    lines += ["", "Tuners (noise-free) on the same trials (same seeds and initial impedances): the episodic "
               "direct simulation (`kneetune tune`), the direct leg (the leg's control loop in one process, "
               "continuous walking, limiter and Dephy quantisation) and the virtual leg's processes. "
               "Success rate with Wilson 95 % interval:", "",
-              "| subject | trials | episodic | direct leg | virtual leg | virtual = direct trial by trial |",
-              "|---|---:|---|---|---|---:|"]
+              "| tuner | subject | trials | episodic | direct leg | virtual leg | virtual = direct trial by trial |",
+              "|---|---|---:|---|---|---|---:|"]
 
     def fmt(d: dict[str, Any] | None) -> str:
         if not d:
@@ -163,15 +163,17 @@ def leg_section(timing_rows: list[dict[str, Any]], faults: list[dict[str, Any]],
         return f"{d['success']} ({100 * d['rate']:.0f} %, {100 * lo:.0f}-{100 * hi:.0f} %)"
 
     for t in tuning:
-        lines.append(f"| {t['subject']} | {t['trials']} | {fmt(t.get('episodic'))} | {fmt(t.get('direct_leg'))} | "
+        lines.append(f"| {t.get('tuner', 'fpi')} | {t['subject']} | {t['trials']} | {fmt(t.get('episodic'))} | "
+                     f"{fmt(t.get('direct_leg'))} | "
                      f"{fmt(t.get('virtual_leg'))} | {t['identical_direct_vs_virtual']} |")
     return "\n".join(lines)
 
 
 def run_leg_benchmark(out: str | Path, *, subject: str = "adult", seconds: float = 60.0, trials: int = 30,
-                      max_cycles: int = 500, command: str = "kneetune bench leg") -> dict[str, Any]:
+                      max_cycles: int = 500, command: str = "kneetune bench leg",
+                      tuners: tuple[str, ...] = ("fpi",)) -> dict[str, Any]:
     rows = [loop_timing(subject, seconds, with_tuner=True), loop_timing(subject, seconds, with_tuner=False)]
     faults = fault_reactions(subject)
-    tuning = [tuning_comparison(subject, trials, max_cycles=max_cycles)] if trials > 0 else []
+    tuning = [tuning_comparison(subject, trials, max_cycles=max_cycles, tuner=t) for t in tuners] if trials > 0 else []
     update_section(out, "leg", leg_section(rows, faults, tuning, command))
     return {"timing": rows, "faults": faults, "tuning": tuning}
