@@ -254,6 +254,9 @@ BY_OPTION: dict[str, Any] = {
     ]),
     "--behavior": lambda path: TEXT.filter(lambda s: s != "random" and s not in registry.names())
     .map(lambda s: Case(("--behavior", s))),
+    "--tuners": lambda path: st.one_of(TEXT.filter(lambda s: any(t not in registry.names() for t in s.split(","))),
+                                       st.sampled_from([",", "oracle", "fpi,oracle"]))
+    .map(lambda s: Case(("--tuners", s))),
     "--inject": lambda path: st.one_of(
         TEXT.filter(lambda s: "@" not in s),
         st.sampled_from(["nan-encoder@", "nan-encoder@soon", "nan-encoder@-1", "nan-encoder@nan", "bogus@1",
