@@ -34,7 +34,7 @@ COVERED: tuple[tuple[str, ...], ...] = (
 PART2: tuple[tuple[str, ...], ...] = (
     ("leg", "run"), ("leg", "check"), ("bench", "leg"), ("motion", "sweep-theta"), ("pretrain",),
     ("bench", "tuning-engines"),
-    ("data", "collect"), ("data", "validate"),
+    ("data", "collect"), ("data", "validate"), ("bench", "pice-offline"),
 )
 """Commands added on main after part 1 and not covered by issue 12 part 2."""
 

@@ -48,9 +48,9 @@ def _root(
 def _register() -> None:
     # Each module adds its own commands; heavy backends are imported lazily
     # inside the commands, so `kneetune --help` stays fast.
-    from kneetune.cli import bench, data, leg, motion, pretrain, subject, tune, walk
+    from kneetune.cli import bench, bench_pice, data, leg, motion, pretrain, subject, tune, walk
 
-    for module in (walk, tune, pretrain, data, subject, motion, leg, bench):
+    for module in (walk, tune, pretrain, data, subject, motion, leg, bench, bench_pice):
         module.register(app, bench_app)
 
 

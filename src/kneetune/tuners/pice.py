@@ -196,11 +196,14 @@ def greedy_actions(h: Array, x: Array, lb: Array, ub: Array) -> tuple[Array, int
     outside = np.any((u < lb - 1e-12) | (u > ub + 1e-12), axis=1)
     solved = 0
     if outside.any():
-        import qpsolvers
+        from qpsolvers import Problem, solve_problem
 
+        # the box as G u <= h, built once: qpsolvers' per-call conversion of lb/ub was half its time
         p_mat = 2.0 * huu
+        g_mat = np.vstack([np.eye(N_ACTION), -np.eye(N_ACTION)])
+        h_vec = np.concatenate([ub, -lb])
         for k in np.flatnonzero(outside):
-            sol = qpsolvers.solve_qp(p_mat, 2.0 * lin[k], lb=lb, ub=ub, solver="quadprog")
+            sol = solve_problem(Problem(p_mat, 2.0 * lin[k], g_mat, h_vec), solver="quadprog").x
             solved += 1
             u[k] = np.clip(u[k], lb, ub) if sol is None else np.clip(sol, lb, ub)
     return np.asarray(u, dtype=float), solved
@@ -292,8 +295,9 @@ def _iterate21() -> Any:
     return fn
 
 
-def evaluate_policy(a: Array, b: Array, r_prev: Array, cfg: PICEConfig) -> Evaluation:
-    """Solve the variational inequality (18) for ``r`` in E by the iteration (21)."""
+def evaluate_policy(a: Array, b: Array, r_prev: Array, cfg: PICEConfig, kernel: Any = None) -> Evaluation:
+    """Solve the variational inequality (18) for ``r`` in E by the iteration (21)
+    (``kernel``: the compiled :func:`iterate21` by default; the benchmark passes the Python one)."""
     radius = cfg.ball_radius
     if cfg.evaluation_start == "lstd":
         # the solution of A r = b nearest r_prev (directions A does not determine keep r_prev)
@@ -304,7 +308,7 @@ def evaluate_policy(a: Array, b: Array, r_prev: Array, cfg: PICEConfig) -> Evalu
     norm_a = float(np.linalg.norm(a, 2))
     if not math.isfinite(norm_a) or norm_a == 0.0:
         return Evaluation(r, 0, False)
-    out, steps = _iterate21()(np.ascontiguousarray(a), np.ascontiguousarray(b), np.ascontiguousarray(r),
+    out, steps = (kernel or _iterate21())(np.ascontiguousarray(a), np.ascontiguousarray(b), np.ascontiguousarray(r),
                               cfg.step0 / norm_a, radius, cfg.inner_iterations, cfg.inner_tolerance,
                               *BASIS.arrays())
     return Evaluation(np.asarray(out, dtype=float), min(int(steps), cfg.inner_iterations),
@@ -436,10 +440,11 @@ class OfflineResult:
 
 
 def offline_pice(
-    x: Array, u: Array, g: Array, x_next: Array, cfg: PICEConfig, h0: Array, lb: Array, ub: Array
+    x: Array, u: Array, g: Array, x_next: Array, cfg: PICEConfig, h0: Array, lb: Array, ub: Array,
+    kernel: Any = None,
 ) -> OfflineResult:
     """Algorithm 1 on a fixed buffer of samples (paper units): policy iteration from the target
-    policy of ``h0`` until ``||r^(i) - r^(i-1)|| <= epsilon_a``."""
+    policy of ``h0`` until ``||r^(i) - r^(i-1)|| <= epsilon_a`` (``kernel``: as :func:`evaluate_policy`)."""
     x, u, x_next = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (x, u, x_next))
     g = np.asarray(g, dtype=float).reshape(-1)
     n = len(g)
@@ -455,7 +460,7 @@ def offline_pice(
         h = BASIS.matrix(r)
         u_next, ratio, _ = next_pairs(h, x_next, lb, ub)  # steps 2-3: u'_n = pi^i(x'_n), eq. (20)
         a, b = sample_equation(phi, BASIS.features(x_next, u_next), g, ratio, cfg.discount)
-        ev = evaluate_policy(a, b, r, cfg)  # step 4: eq. (21)
+        ev = evaluate_policy(a, b, r, cfg, kernel)  # step 4: eq. (21)
         inner += ev.iterations
         changes.append(float(np.linalg.norm(ev.r - r)))
         r = ev.r  # step 5: the greedy policy of this Q is pi^(i+1)
@@ -744,10 +749,10 @@ def offline_samples(data: Any, m: int, cfg: PICEConfig) -> tuple[Array, Array, A
     return x, u, cfg.stage_cost(x, u), xn
 
 
-def train_offline(data: Any, cfg: PICEConfig, seed: int) -> list[OfflineResult]:
+def train_offline(data: Any, cfg: PICEConfig, seed: int, kernel: Any = None) -> list[OfflineResult]:
     """Algorithm 1 for each phase of ``data`` (:class:`kneetune.tuning.dataset.OfflineData`),
     from random (``initial_policy``) target policies drawn from ``seed``; admissible set
-    ``|u| <= 1`` in the paper's units."""
+    ``|u| <= 1`` in the paper's units (``kernel``: as :func:`evaluate_policy`)."""
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
     box = np.ones(N_ACTION)
     results = []
@@ -756,7 +761,7 @@ def train_offline(data: Any, cfg: PICEConfig, seed: int) -> list[OfflineResult]:
         if ph.samples == 0:
             raise ValueError(f"the datasets hold no sample of phase {m} to train on")
         x, u, g, xn = offline_samples(ph, m, cfg)
-        results.append(offline_pice(x, u, g, xn, cfg, initial_matrix(cfg, rngs[m]), -box, box))
+        results.append(offline_pice(x, u, g, xn, cfg, initial_matrix(cfg, rngs[m]), -box, box, kernel))
     return results
 
 
