@@ -44,6 +44,7 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("bench", "continuous"),
     ("data", "collect"),
     ("data", "validate"),
+    ("bench", "pice-offline"),
 )
 PART2: tuple[tuple[str, ...], ...] = ()
 """Commands not yet covered (none: a new command goes into ``COVERED`` with its fuzz strategies)."""
