@@ -117,3 +117,16 @@ def test_noise_human_is_refused_on_a_leg():
 
     with pytest.raises(ValueError, match="human"):
         prepare_trial(ExperimentConfig(noise="human", subject="adult"), 0, LegSettings())
+
+
+def test_a_cycle_that_never_ends_stops_the_direct_leg_instead_of_hanging(adult):
+    from kneetune.hardware.walker import LegStopped, LegWalker
+
+    leg = DirectLeg(adult, adult.nominal_impedance, LegSettings(), max_cycle_s=1.0)  # the adult's cycle: 1.05 s
+    w = LegWalker(adult, leg, backend="leg-direct")
+    with pytest.raises(LegStopped, match="no heel strike within 1 s of leg time"):
+        for _ in range(3):
+            w.walk(adult.nominal_impedance)
+    assert not leg.running() and leg.loop.heel_strikes <= 2
+    with pytest.raises(ValueError, match="max_cycle_s"):
+        DirectLeg(adult, adult.nominal_impedance, max_cycle_s=0.5)

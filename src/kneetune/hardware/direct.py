@@ -12,6 +12,7 @@ where the SDK is not installed.  :func:`direct_walker` wraps it as a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from kneetune.controller.fsm import FsmImpedanceController, TransitionRule
@@ -83,9 +84,12 @@ class DirectLeg:
     """:class:`~kneetune.hardware.walker.LegSource` running the control loop in this process."""
 
     def __init__(self, subject: Subject, initial: Impedance, settings: LegSettings | None = None, *,
-                 fault: FaultSpec | None = None, max_heel_strikes: int = 1_000_000) -> None:
+                 fault: FaultSpec | None = None, max_heel_strikes: int = 1_000_000,
+                 max_cycle_s: float = 10.0) -> None:
         from kneetune.sim.registry import make_physics
 
+        if not (math.isfinite(max_cycle_s) and 1.0 <= max_cycle_s <= 600.0):
+            raise ValueError(f"max_cycle_s = {max_cycle_s} must be in [1, 600] s")
         s = settings or LegSettings()
         self.settings = s
         cfg = control_config(subject, s, max_heel_strikes=max_heel_strikes)
@@ -102,15 +106,29 @@ class DirectLeg:
         self.loop.start()
         self.tick = 0
         self._running = True
+        self._max_cycle_ticks = int(round(max_cycle_s * cfg.rate_hz))
+        #: why the leg stopped by itself (None while it runs or when asked to stop)
+        self.stopped_reason: str | None = None
 
     def pump(self) -> None:
-        """Run ticks until the next heel strike (or the loop stops)."""
+        """Run ticks until the next heel strike (or the loop stops).
+
+        A walker that neither falls nor strikes the heel within ``max_cycle_s``
+        of leg time (it stands, or is stuck) stops the leg: the gait cycle
+        awaited never comes, and the trial ends as stopped."""
         hs = self.loop.heel_strikes
+        ticks = 0
         while self._running and self.loop.heel_strikes == hs:
             self._running = self.loop.tick(self.tick, 0.0, 0.0)
             self.tick += 1
+            ticks += 1
             if self.status.a[S_STOP_REQUEST]:
                 self._running = False
+            elif ticks >= self._max_cycle_ticks:
+                self._running = False
+                self.stopped_reason = (f"no heel strike within {ticks / self.loop.config.rate_hz:.0f} s of leg time "
+                                       "(the walker stands or is stuck)")
+                self.loop.safe_stop()
 
     def running(self) -> bool:
         return self._running

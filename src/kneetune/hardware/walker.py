@@ -215,7 +215,9 @@ class LegWalker:
             if not self.source.running():
                 self._collect()
                 if not self._queue:
-                    raise LegStopped("the control loop stopped while a gait cycle was awaited")
+                    why = getattr(self.source, "stopped_reason", None)
+                    raise LegStopped("the control loop stopped while a gait cycle was awaited" + (f": {why}" if why
+                                                                                                  else ""))
                 continue
             if time.monotonic() > deadline:
                 raise LegStopped(f"no gait cycle at the new impedance within {self.timeout_s:.0f} s")
