@@ -44,6 +44,25 @@ def test_fpi_table3_has_every_condition_and_resumes(tmp_path: Path) -> None:
     assert again["rows"] == doc["rows"]
 
 
+def test_fpi_table3_tuners_subset_runs_only_their_rows_in_the_same_directories(tmp_path: Path) -> None:
+    doc = run_table("fpi-table3", _base(), tmp_path, fake_factory, tuners=("fpi", "dhdp"))
+    assert {r["tuner"] for r in doc["rows"]} == {"fpi", "dhdp"}
+    assert len(doc["rows"]) == 6 + 1 + 6 + 1 + 1  # conditions, joint rule; dHDP's adaptive-action row
+    assert not (tmp_path / "newton-prior.json").exists() and not (tmp_path / "newton-none").exists()
+    full = run_table("fpi-table3", _base(), tmp_path / "all", fake_factory)
+    same = {r["key"] if "key" in r else (r["label"], r["noise"]): r for r in full["rows"]}
+    for r in doc["rows"]:  # the same rows as in the full table (a subset is not a different experiment)
+        assert same[r["key"] if "key" in r else (r["label"], r["noise"])]["success_rate"] == r["success_rate"]
+    from kneetune.tuning.reproduce import check_table
+
+    with pytest.raises(ValueError, match="'oracle' has no rows in fpi-table3"):
+        check_table("fpi-table3", _base(), tmp_path / "x", tuners=("fpi", "oracle"))
+    with pytest.raises(ValueError, match="at least one"):
+        check_table("fpi-table3", _base(), tmp_path / "x", tuners=())
+    with pytest.raises(ValueError, match="applies to the FPI tables"):
+        check_table("dhdp-table3", _base(), tmp_path / "x", tuners=("fpi",))
+
+
 def test_reproduce_json_schema(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(tune_cli, "simulator_factory", lambda backend: fake_factory)
     res = CliRunner().invoke(app, ["reproduce", "fpi-table4", "--trials", "2", "--max-cycles", "30",

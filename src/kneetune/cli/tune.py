@@ -323,6 +323,9 @@ def reproduce(
                      help=_cfg_default("Gait cycles per trial at most", ProtocolConfig().max_cycles),
                      show_default=False),
     ] = None,
+    tuners: Annotated[str | None, typer.Option(
+        help="Comma-separated tuners: only their rows (FPI tables; default: every registered tuner's rows).",
+        show_default=False)] = None,
     config: Annotated[Path | None, typer.Option(help="Base experiment config TOML.", show_default=False)] = None,
     out: Annotated[
         Path | None,
@@ -345,8 +348,9 @@ def reproduce(
         _address(address, executor)
     factory = simulator_factory(backend)
     out_dir = out or Path("runs") / "reproduce" / f"{table}-{base.subject}-{backend}-s{seed}"
+    row_tuners = None if tuners is None else tuple(t.strip() for t in tuners.split(",") if t.strip())
     with user_errors():
-        check_table(table, base, out_dir, "--out")
+        check_table(table, base, out_dir, "--out", tuners=row_tuners)
 
     def on_trial(tag: str, s: dict[str, Any]) -> None:
         if not json_out:
@@ -355,7 +359,7 @@ def reproduce(
     with user_errors(), _resumable(out_dir), counting_bar(
         table, enabled=show_progress(json_out), unit="trials"
     ) as report:
-        doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report)
+        doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report, tuners=row_tuners)
     if json_out:
         print_json(doc)
         return

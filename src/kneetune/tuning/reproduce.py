@@ -232,18 +232,40 @@ def table_rows(table: str, supplemental_file: str = "", newton_prior: str | None
     return fpi_table4_rows(supplemental_file)
 
 
-def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path) -> list[PlannedRun]:
-    """Every experiment of ``table`` with its config and directory (every config validated)."""
+def check_row_tuners(table: str, tuners: tuple[str, ...] | None) -> None:
+    """``tuners`` (a subset of a table's rows by tuner) names registered tuners of an FPI table."""
+    if tuners is None:
+        return
+    if table in TRACK_TABLES or table in PICE_TABLES:
+        raise ValueError(f"--tuners applies to the FPI tables, not to {table!r}")
+    if not tuners:
+        raise ValueError("--tuners must name at least one tuner")
+    names = {row.tuner for row in table_rows(table, "", None)} | {"newton"} & set(registry.names())
+    for t in tuners:
+        if t not in names:
+            raise ValueError(f"--tuners: {t!r} has no rows in {table}; its tuners are {', '.join(sorted(names))}")
+
+
+def _newton_prior_rows(table: str, tuners: tuple[str, ...] | None) -> bool:
+    return table == "fpi-table3" and "newton" in registry.names() and (tuners is None or "newton" in tuners)
+
+
+def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path,
+               tuners: tuple[str, ...] | None = None) -> list[PlannedRun]:
+    """Every experiment of ``table`` with its config and directory (every config validated);
+    ``tuners``: only the rows of these tuners (None: every row)."""
     out = Path(out_dir)
     plan: list[PlannedRun] = []
     supplemental = ""
-    prior = str(newton_prior_path(out)) if table == "fpi-table3" and "newton" in registry.names() else None
+    prior = str(newton_prior_path(out)) if _newton_prior_rows(table, tuners) else None
     if table == "fpi-table4":
         source = _supplemental_source(base)
         run_dir = out / "supplemental-source"
         plan.append(PlannedRun("supplemental-source", source, run_dir, None))
         supplemental = str(run_dir / "trials" / "trial_0000_value.json")
     for row in table_rows(table, supplemental, prior):
+        if tuners is not None and row.tuner not in tuners:
+            continue
         table_input = supplemental if supplemental and "supp" in row.key else ""
         if prior is not None and row.key.startswith("newton-prior-"):
             table_input = prior
@@ -251,9 +273,11 @@ def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path) -> list[
     return plan
 
 
-def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: str = "output directory") -> int:
+def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: str = "output directory",
+                tuners: tuple[str, ...] | None = None) -> int:
     """Before any work: the table's files and every row's run directory (:func:`check_run_dir`)
-    and inputs; returns the number of trials the table holds in all."""
+    and inputs; returns the number of trials the table holds in all (``tuners``: :func:`plan_table`)."""
+    check_row_tuners(table, tuners)
     out = Path(out_dir)
     check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
     if table in TRACK_TABLES:
@@ -265,7 +289,7 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
 
         return pice_table_trials(table, base)
     total = 0
-    for run in plan_table(table, base, out):
+    for run in plan_table(table, base, out, tuners):
         if not run.table_input or Path(run.table_input).exists():
             check_inputs(run.config)
         check_run_dir(run.config, run.run_dir, what)
@@ -273,13 +297,14 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
     return total
 
 
-def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path) -> int:
+def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path,
+                   tuners: tuple[str, ...] | None = None) -> int:
     """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
     if table in TRACK_TABLES:
         from kneetune.tuning.track_table import track_table_finished
 
         return track_table_finished(out_dir)
-    return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir))
+    return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir, tuners))
 
 
 def offset_progress(report: ProgressReport | None, offset: int, total: int) -> ProgressReport | None:
@@ -303,15 +328,17 @@ def run_table(
     *,
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
     on_progress: ProgressReport | None = None,
+    tuners: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) every row of ``table`` and write ``table.md``, ``table.json`` and ``table.png``.
 
     Every row's directory and input is checked before the first trial
     (:func:`check_table`); ``on_progress(finished, total)`` counts the table's
     trials.  Ctrl-C raises :class:`RunInterrupted` with the trials kept.
+    ``tuners``: only these tuners' rows (the FPI tables; None: every row).
     """
     out = Path(out_dir)
-    total = check_table(table, base, out)
+    total = check_table(table, base, out, tuners=tuners)
     if table in TRACK_TABLES:
         # the tracking tables walk continuously: a dispatched module with its own simulators
         from kneetune.tuning.track_table import run_track_table
@@ -323,15 +350,15 @@ def run_table(
         return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
     results = []
     before = 0
-    prior = newton_prior_path(out) if table == "fpi-table3" and "newton" in registry.names() else None
+    prior = newton_prior_path(out) if _newton_prior_rows(table, tuners) else None
     if prior is not None:
         _newton_prior(base, prior, factory)
-    for run in plan_table(table, base, out):
+    for run in plan_table(table, base, out, tuners):
         try:
             summary = run_experiment(run.config, run.run_dir, factory, on_trial=_tag(on_trial, run.key),
                                      on_progress=offset_progress(on_progress, before, total))
         except RunInterrupted:
-            raise RunInterrupted(out, table_finished(table, base, out), total) from None
+            raise RunInterrupted(out, table_finished(table, base, out, tuners), total) from None
         before += run.config.trials
         if run.row is not None:
             summary["run_dir"] = str(run.run_dir)
