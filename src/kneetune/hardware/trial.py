@@ -107,7 +107,10 @@ class LegTrialOutcome:
 def run_leg_trial(cfg: ExperimentConfig, setup: TrialSetup, walker: LegWalker) -> LegTrialOutcome:
     """One tuning trial of ``cfg``'s tuner on ``walker`` (see the module docstring)."""
     s_tuner, s_act, s_noise = setup.streams
-    tuner = registry.get(cfg.tuner).build(cfg.settings(), BuildContext(setup.problem, np.random.default_rng(s_tuner)))
+    # the leg starts from the initial impedance and knows it (the black-box tuners' search box, Newton's
+    # impedance offset clipped at the admissible range as the environment clips it)
+    ctx = BuildContext(setup.problem, np.random.default_rng(s_tuner), initial=setup.initial)
+    tuner = registry.get(cfg.tuner).build(cfg.settings(), ctx)
     env = TuningEnv(walker, setup.problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
     try:
         rec = run_trial(env, tuner, setup.initial, np.random.default_rng(s_act), noise_seed=s_noise)
