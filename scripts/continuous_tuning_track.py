@@ -18,7 +18,6 @@ import statistics
 import time
 
 from kneetune.sim.continuous import make_continuous_simulator
-
 from kneetune.sim.registry import make_simulator
 from kneetune.tuning.config import ExperimentConfig, with_overrides
 from kneetune.tuning.experiment import build_problem, build_subject, draw_initial_table, run_one
