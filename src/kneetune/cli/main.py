@@ -7,11 +7,13 @@ makes every usage error of every command one line on stderr with exit code
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Annotated
 
 import typer
 
-from kneetune.cli.usage import OneLineErrorsGroup
+from kneetune.cli.usage import EXIT_INTERRUPTED, OneLineErrorsGroup
 
 app = typer.Typer(
     name="kneetune",
@@ -58,7 +60,22 @@ _register()
 
 
 def main() -> None:
-    app()
+    """The process entry point.
+
+    After Ctrl-C (exit 130, its line already printed) the process ends at once,
+    without the interpreter's finalization: a Ctrl-C that lands inside an import
+    (numba and scipy import lazily during a command's first walk) otherwise lets
+    the finalization kill the process with SIGINT, so the shell sees a signal
+    instead of 130.  Every file was written atomically before, so nothing is lost.
+    """
+    try:
+        app()
+    except SystemExit as exc:
+        if exc.code == EXIT_INTERRUPTED:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(EXIT_INTERRUPTED)
+        raise
 
 
 if __name__ == "__main__":
