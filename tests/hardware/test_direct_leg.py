@@ -130,3 +130,14 @@ def test_a_cycle_that_never_ends_stops_the_direct_leg_instead_of_hanging(adult):
     assert not leg.running() and leg.loop.heel_strikes <= 2
     with pytest.raises(ValueError, match="max_cycle_s"):
         DirectLeg(adult, adult.nominal_impedance, max_cycle_s=0.5)
+
+
+def test_the_direct_leg_senses_what_the_leg_has_no_other_foot_load_with_the_prosthesis_fsm(adult):
+    rows = []
+    w = direct_walker(adult, adult.nominal_impedance, LegSettings(), sink=rows.append)
+    w.walk(adult.nominal_impedance)
+    assert rows and all(np.isnan(r.col("load_other_n")).all() for r in rows)  # the OSL has one load cell
+    rows2 = []
+    w2 = direct_walker(adult, adult.nominal_impedance, LegSettings(fsm="two-foot"), sink=rows2.append)
+    w2.walk(adult.nominal_impedance)
+    assert rows2 and all(np.isfinite(r.col("load_other_n")).all() for r in rows2)

@@ -100,7 +100,8 @@ class DirectLeg:
         self.ring = Ring.local()
         self.mailbox = Mailbox.local()
         self.status = Status.local()
-        self.loop = ControlLoop(PlantIO(self.plant), make_fsm(subject, s.fsm, initial), cfg,
+        io = PlantIO(self.plant, other_foot=s.fsm == "two-foot")
+        self.loop = ControlLoop(io, make_fsm(subject, s.fsm, initial), cfg,
                                 subject.impedance_range, initial, self.ring, self.mailbox, self.status,
                                 fault_tick=lambda: self.plant.fault_first_tick, wall=_ZeroClock())
         self.loop.start()

@@ -103,14 +103,19 @@ class _Rendered:
 
 
 class PlantIO(_Rendered):
-    """:class:`LegIO` on a :class:`~kneetune.hardware.plant.VirtualPlant`, no SDK."""
+    """:class:`LegIO` on a :class:`~kneetune.hardware.plant.VirtualPlant`, no SDK.
+
+    ``other_foot``: a load cell under the intact foot too (the two-foot FSM);
+    without it the other foot's load reads NaN, as on the OSL and the virtual
+    leg (which has that load cell only for the two-foot FSM)."""
 
     case_temp_c = 30.0
     winding_temp_c = 30.0
 
-    def __init__(self, plant: VirtualPlant) -> None:
+    def __init__(self, plant: VirtualPlant, *, other_foot: bool = False) -> None:
         super().__init__(plant.units)
         self.plant = plant
+        self.other_foot = other_foot
         self._started = False
         self.other_load_n = math.nan
         self.resets = 0
@@ -136,7 +141,7 @@ class PlantIO(_Rendered):
         self.velocity_rad_per_s = p.encoder_vel_rad_per_s
         self.motor_angle_rad = (p.knee_rad * n) / n
         self.own_load_n = p.foot_own_n
-        self.other_load_n = p.foot_other_n
+        self.other_load_n = p.foot_other_n if self.other_foot else math.nan
         self.torque_nm = p.torque_nm
         self.current_a = p.current_a
         self.resets = p.falls
