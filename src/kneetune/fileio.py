@@ -1,5 +1,6 @@
 """Reading user files: one clear error for a missing, unreadable or malformed
-file, and the per-phase table layout shared by impedance and target files."""
+file, and the per-phase table layout shared by impedance and target files;
+and :func:`json_safe`, what every JSON file and ``--json`` line is written through."""
 
 from __future__ import annotations
 
@@ -10,7 +11,24 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from kneetune.phases import PHASE_NAMES
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with non-finite floats as None and NumPy scalars as Python numbers (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, np.floating):
+        return json_safe(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    return obj
 
 
 def _read(path: str | Path, what: str, kind: str, parse: Callable[[str], Any],

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -11,6 +10,8 @@ from pathlib import Path
 from typing import Any, Literal, NoReturn
 
 import typer
+
+from kneetune.fileio import json_safe
 
 EXIT_USAGE = 2
 
@@ -80,19 +81,10 @@ def output_dir(path: Path | None, option: str, files: tuple[str, ...] = ()) -> P
     return path
 
 
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    return obj
-
 
 def print_json(obj: Any) -> None:
     """Exactly one JSON object on stdout (non-finite floats become null)."""
-    sys.stdout.write(json.dumps(_clean(obj), allow_nan=False) + "\n")
+    sys.stdout.write(json.dumps(json_safe(obj), allow_nan=False) + "\n")
     sys.stdout.flush()
 
 

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from kneetune.fileio import json_safe
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
 from kneetune.tuners.pice import PICEConfig, pice_experiment
@@ -475,7 +476,7 @@ def run_pice_table(table: str, base: ExperimentConfig, out_dir: str | Path, fact
            "markdown": str(out / f"{table}.md"), "figure": str(out / f"{table}.png")}
     write_text_atomic(out / f"{table}.md", md(doc))
     figure(out / f"{table}.png", doc)
-    write_text_atomic(out / f"{table}.json", json.dumps(_clean(doc), indent=1))
+    write_text_atomic(out / f"{table}.json", json.dumps(json_safe(doc), indent=1))
     return doc
 
 
@@ -507,12 +508,3 @@ def _plt() -> Any:
 
     return plt
 
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    return obj

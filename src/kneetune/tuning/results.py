@@ -26,7 +26,6 @@ theta_e_rad_rendered_p``.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +33,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from kneetune.fileio import read_json
+from kneetune.fileio import json_safe, read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
 from kneetune.tuning.protocol import ProtocolConfig, TrialRecord
@@ -157,8 +156,8 @@ def write_trial(
     table = record_table(index, seed, rec)
     write_atomic(tdir / f"{stem}.parquet", lambda p: pq.write_table(table, p))
     for name, value in (artefacts or {}).items():
-        write_text_atomic(tdir / f"{stem}_{name}.json", json.dumps(_clean(value), indent=1, allow_nan=False))
-    write_text_atomic(tdir / f"{stem}.json", json.dumps(_clean(summary), indent=1, allow_nan=False))
+        write_text_atomic(tdir / f"{stem}_{name}.json", json.dumps(json_safe(value), indent=1, allow_nan=False))
+    write_text_atomic(tdir / f"{stem}.json", json.dumps(json_safe(summary), indent=1, allow_nan=False))
     return summary
 
 
@@ -224,18 +223,5 @@ def run_summary(
 
 
 def write_summary(out_dir: str | Path, summary: dict[str, Any]) -> Path:
-    return write_text_atomic(Path(out_dir) / "summary.json", json.dumps(_clean(summary), indent=1, allow_nan=False))
+    return write_text_atomic(Path(out_dir) / "summary.json", json.dumps(json_safe(summary), indent=1, allow_nan=False))
 
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, np.floating):
-        return _clean(float(obj))
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    return obj

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 import kneetune
-from kneetune.fileio import read_json
+from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
 from kneetune.interfaces import Simulator
 from kneetune.report.atomic import write_text_atomic
@@ -324,7 +324,7 @@ def run_tracking(
     trials = [done[i] for i in range(n_trials)]
     summary = tracking_summary(cfg, tracking, ctx.sim, trials)
     summary["run_dir"] = str(out_dir)
-    write_text_atomic(Path(out_dir) / "summary.json", json.dumps(_clean(summary), indent=1))
+    write_text_atomic(Path(out_dir) / "summary.json", json.dumps(json_safe(summary), indent=1))
     return summary
 
 
@@ -385,7 +385,7 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
              "policies_dir": None if policies_dir is None else str(policies_dir)}
     if path.exists():
         old = read_json(path, "tracking run config")
-        new = json.loads(json.dumps(_clean(ident)))
+        new = json.loads(json.dumps(json_safe(ident)))
         if not isinstance(old, dict) or any(old.get(k) != new[k] for k in new):
             raise ValueError(f"output directory {str(out)!r} holds results of a different tracking run; "
                              "choose another --out")
@@ -406,8 +406,8 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
         "policies": [{"trial": t, "file": f} for t, f in ctx.policies],
         "carries_policy": carries_policy(cfg.tuner, cfg),
     }
-    write_text_atomic(path, json.dumps(_clean(doc), indent=1))
-    write_text_atomic(out / "scenario.json", json.dumps(_clean(scenario), indent=1))
+    write_text_atomic(path, json.dumps(json_safe(doc), indent=1))
+    write_text_atomic(out / "scenario.json", json.dumps(json_safe(scenario), indent=1))
 
 
 def _record_initial(out_dir: str | Path, draws: dict[int, InitialDraw]) -> None:
@@ -420,19 +420,6 @@ def _record_initial(out_dir: str | Path, draws: dict[int, InitialDraw]) -> None:
     table.update({str(i): d.to_dict() for i, d in draws.items()})
     write_text_atomic(path, json.dumps(dict(sorted(table.items(), key=lambda kv: int(kv[0]))), indent=1))
 
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, np.floating):
-        return _clean(float(obj))
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    return obj
 
 
 def trial_record_path(run_dir: str | Path, trial: int) -> Path:

@@ -28,6 +28,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
 from kneetune.tuners import registry
 from kneetune.tuning.config import ExperimentConfig
@@ -200,7 +201,7 @@ def run_track_table(
     write_text_atomic(out / f"{table}.md", markdown(doc))
     plot_rms([r for r in rows if not r.get("skipped")], out / f"{table}.png",
              f"{table}: RMS tracking errors, {subject}, {base.backend} ({walk})")
-    write_text_atomic(out / f"{table}.json", json.dumps(_clean(doc), indent=1))
+    write_text_atomic(out / f"{table}.json", json.dumps(json_safe(doc), indent=1))
     return doc
 
 
@@ -267,14 +268,3 @@ def _arrow(a: float | None, b: float | None, digits: int) -> str:
         return "-"
     return f"{a:.{digits}f} -> {b:.{digits}f}"
 
-
-def _clean(obj: Any) -> Any:
-    import math
-
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    return obj
