@@ -355,7 +355,7 @@ def run_table(
         _newton_prior(base, prior, factory)
     for run in plan_table(table, base, out, tuners):
         try:
-            summary = run_experiment(run.config, run.run_dir, factory, on_trial=_tag(on_trial, run.key),
+            summary = run_experiment(run.config, run.run_dir, factory, on_trial=tag_trials(on_trial, run.key),
                                      on_progress=offset_progress(on_progress, before, total))
         except RunInterrupted:
             raise RunInterrupted(out, table_finished(table, base, out, tuners), total) from None
@@ -431,7 +431,9 @@ def _prior_note(path: Path, base: ExperimentConfig) -> str:
             + ("**in** the population." if inside else "held out (not in the population)."))
 
 
-def _tag(cb: Callable[[str, dict[str, Any]], None] | None, tag: str) -> Callable[[dict[str, Any]], None] | None:
+def tag_trials(cb: Callable[[str, dict[str, Any]], None] | None, tag: str
+               ) -> Callable[[dict[str, Any]], None] | None:
+    """``cb(tag, summary)`` as a per-trial callback of one row (None stays None)."""
     if cb is None:
         return None
     call = cb
@@ -442,7 +444,8 @@ def _tag(cb: Callable[[str, dict[str, Any]], None] | None, tag: str) -> Callable
     return tagged
 
 
-def _pct(v: float) -> str:
+def pct(v: float) -> str:
+    """A rate as a whole percentage."""
     return f"{100 * v:.0f} %"
 
 
@@ -456,12 +459,12 @@ def markdown(doc: dict[str, Any]) -> str:
     ]
     for r in doc["rows"]:
         lo, hi = r["success_ci95"]
-        ok = f"{_pct(r['success_rate'])} ({r['successes']}/{r['trials']}) [{_pct(lo)}, {_pct(hi)}]"
+        ok = f"{pct(r['success_rate'])} ({r['successes']}/{r['trials']}) [{pct(lo)}, {pct(hi)}]"
         m = r["tuning_cycles_mean"]
         ci = r["tuning_cycles_ci95"]
         cyc = "-" if m is None else f"{m:.0f}" + (f" [{ci[0]:.0f}, {ci[1]:.0f}]" if ci else "")
         p = r["paper"]
-        p_ok = "" if p is None else _pct(p["success_rate"])
+        p_ok = "" if p is None else pct(p["success_rate"])
         p_cyc = "" if p is None or p["tuning_cycles_mean"] is None else f"{p['tuning_cycles_mean']:.0f}"
         cond = NOISE_LABELS.get(r["noise"], r["noise"])
         lines.append(f"| {r['label']} | {cond} | {ok} | {p_ok} | {cyc} | {p_cyc} | {r['resets_mean']:.1f} |")

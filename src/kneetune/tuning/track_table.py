@@ -32,6 +32,7 @@ from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
 from kneetune.tuners import registry
 from kneetune.tuning.config import ExperimentConfig
+from kneetune.tuning.reproduce import pct, tag_trials
 from kneetune.tuning.stats import mean_interval, wilson_interval
 from kneetune.tuning.track_plot import plot_rms, plot_tracking_trial
 from kneetune.tuning.track_run import run_tracking
@@ -178,7 +179,8 @@ def run_track_table(
         for scenario in scenarios:
             train_dir = out / f"{tuner}-{scenario}-train"
             tc = TrackingConfig(scenario=scenario, stage=Stage.TRAIN.value, walk=walk)
-            summary = run_tracking(cfg, tc, train_dir, factory, on_trial=_tag(counted, f"{tuner} {scenario} train"))
+            summary = run_tracking(cfg, tc, train_dir, factory,
+                                   on_trial=tag_trials(counted, f"{tuner} {scenario} train"))
             rows.append(row_result(tuner, scenario, "train", summary, train_dir))
             figures.append(str(_figure(train_dir, summary, out / f"{table}-fig4-{tuner}-{scenario}-train.png")))
             if not any(t["success"] for t in summary["per_trial"]):
@@ -188,7 +190,7 @@ def run_track_table(
             tc = dataclasses.replace(tc, stage=Stage.TEST.value)
             per_policy = dataclasses.replace(cfg, trials=test_trials_per_policy(cfg.trials, tc.policies))
             summary = run_tracking(per_policy, tc, test_dir, factory, policies_dir=train_dir,
-                                   on_trial=_tag(counted, f"{tuner} {scenario} test"))
+                                   on_trial=tag_trials(counted, f"{tuner} {scenario} test"))
             rows.append(row_result(tuner, scenario, "test", summary, test_dir))
             figures.append(str(_figure(test_dir, summary, out / f"{table}-fig4-{tuner}-{scenario}-test.png")))
     subject = base.subject if base.mass_kg is None and base.height_m is None else (
@@ -211,21 +213,6 @@ def _figure(run_dir: Path, summary: dict[str, Any], path: Path) -> Path:
     return plot_tracking_trial(run_dir, int(ok[0]) if ok else 0, path)
 
 
-def _tag(cb: Callable[[str, dict[str, Any]], None] | None, tag: str) -> Callable[[dict[str, Any]], None] | None:
-    if cb is None:
-        return None
-    call = cb
-
-    def tagged(summary: dict[str, Any]) -> None:
-        call(tag, summary)
-
-    return tagged
-
-
-def _pct(v: float) -> str:
-    return f"{100 * v:.0f} %"
-
-
 def markdown(doc: dict[str, Any]) -> str:
     """The table as Markdown, the paper's figures beside ours."""
     lines = [
@@ -239,7 +226,7 @@ def markdown(doc: dict[str, Any]) -> str:
     ]
     for r in doc["rows"]:
         p = r.get("paper")
-        p_ok = "" if p is None else _pct(p["success_rate"])
+        p_ok = "" if p is None else pct(p["success_rate"])
         p_st = "" if p is None else f"{p['tuning_steps_mean']:.1f} +- {p['tuning_steps_std']:.1f}"
         p_rp = "" if p is None or "rms_peak_error_rad_initial" not in p else (
             f"{p['rms_peak_error_rad_initial']:.4f} -> {p['rms_peak_error_rad_final']:.4f}")
@@ -250,7 +237,7 @@ def markdown(doc: dict[str, Any]) -> str:
                          f"| | {p_rp} | | {p_rd} | | |")
             continue
         lo, hi = r["success_ci95"]
-        ok = f"{_pct(r['success_rate'])} ({r['successes']}/{r['trials']}) [{_pct(lo)}, {_pct(hi)}]"
+        ok = f"{pct(r['success_rate'])} ({r['successes']}/{r['trials']}) [{pct(lo)}, {pct(hi)}]"
         m, sd, ci = r["tuning_steps_mean"], r["tuning_steps_std"], r["tuning_steps_ci95"]
         st = "-" if m is None else f"{m:.1f} +- {sd:.1f}" + (f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
         rp = _arrow(r["rms_peak_error_rad_initial"], r["rms_peak_error_rad_final"], 4)
