@@ -7,11 +7,12 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Literal, NoReturn
+from typing import Annotated, Any, Literal, NoReturn
 
 import typer
 
 from kneetune.fileio import json_safe
+from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 
 EXIT_USAGE = 2
 
@@ -20,6 +21,11 @@ SubjectName = Literal["tutorial", "adult"]
 SUBJECT_HELP = "Subject preset: tutorial (the papers' 1-kg walker) or adult (Winter's anthropometry)."
 MASS_HELP = "Adult body mass in kg (default 70)."
 HEIGHT_HELP = "Adult height in m (default 1.75)."
+#: ``--mass-kg`` and ``--height-m`` of every command that builds a subject (the adult's ranges)
+MassKg = Annotated[float | None, typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
+                                              help=MASS_HELP, show_default=False)]
+HeightM = Annotated[float | None, typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1],
+                                               help=HEIGHT_HELP, show_default=False)]
 
 
 class Interrupted(Exception):

@@ -9,9 +9,9 @@ from typing import Annotated
 import typer
 
 from kneetune.cli.common import (
-    HEIGHT_HELP,
-    MASS_HELP,
     SUBJECT_HELP,
+    HeightM,
+    MassKg,
     SubjectName,
     fail,
     output_file,
@@ -20,7 +20,6 @@ from kneetune.cli.common import (
 )
 from kneetune.cli.tune import NOISE_HELP, NoiseName
 from kneetune.sim.registry import BackendName
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuning.config import MAX_SEED
 
 data_app = typer.Typer(help="Offline datasets of tuning transitions (Parquet): collect, validate.",
@@ -42,11 +41,8 @@ def collect(
     = 0,
     subject: Annotated[SubjectName | None, typer.Option(help=SUBJECT_HELP + " Default: the config's.",
                                                         show_default=False)] = None,
-    mass_kg: Annotated[float | None, typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
-                                                  help=MASS_HELP, show_default=False)] = None,
-    height_m: Annotated[float | None, typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0],
-                                                   max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP,
-                                                   show_default=False)] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     backend: Annotated[BackendName | None, typer.Option(help="Physics engine (default: the config's).",
                                                         show_default=False)] = None,
     noise: Annotated[NoiseName | None, typer.Option(help=NOISE_HELP + " Default: the config's.",

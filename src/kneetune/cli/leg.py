@@ -10,9 +10,9 @@ from typing import Annotated, Literal
 import typer
 
 from kneetune.cli.common import (
-    HEIGHT_HELP,
-    MASS_HELP,
     SUBJECT_HELP,
+    HeightM,
+    MassKg,
     SubjectName,
     fail,
     output_dir,
@@ -20,7 +20,6 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuning.config import MAX_SEED, MAX_TRIALS
 
 EXIT_SIGINT = 130
@@ -51,10 +50,8 @@ def leg_run(
     virtual: Annotated[bool, typer.Option("--virtual", help="the virtual leg (MuJoCo walker behind the SDK)")] = False,
     config: Annotated[Path | None, typer.Option(help="leg.toml of a real leg (see docs/hardware.md)")] = None,
     subject: Annotated[SubjectName, typer.Option(help="Virtual leg: " + SUBJECT_HELP)] = "adult",
-    mass_kg: Annotated[float | None, typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
-                                                  help=MASS_HELP)] = None,
-    height_m: Annotated[float | None, typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0],
-                                                   max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP)] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     tuner: Annotated[str, typer.Option(help="a registered tuner (the hardware path is tested with fpi and dhdp)")]
     = "fpi",
     max_cycles: Annotated[int, typer.Option("--max-cycles", min=1, max=MAX_LEG_CYCLES,

@@ -8,9 +8,9 @@ from typing import Annotated
 import typer
 
 from kneetune.cli.common import (
-    HEIGHT_HELP,
-    MASS_HELP,
     SUBJECT_HELP,
+    HeightM,
+    MassKg,
     SubjectName,
     fail,
     output_file,
@@ -18,7 +18,6 @@ from kneetune.cli.common import (
     user_errors,
 )
 from kneetune.sim.registry import BackendName
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuning.config import MAX_SEED
 
 
@@ -34,10 +33,8 @@ def pretrain(
     population: Annotated[int | None, typer.Option(min=1, max=10_000, help="simulated subjects of a prior")] = None,
     seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="seed")] = 0,
     subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    mass_kg: Annotated[float | None, typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
-                                                  help=MASS_HELP)] = None,
-    height_m: Annotated[float | None, typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0],
-                                                   max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP)] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
     config: Annotated[Path | None, typer.Option(help="experiment config TOML (protocol, bounds, tuner table)")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,

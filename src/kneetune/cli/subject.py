@@ -6,9 +6,8 @@ from typing import Annotated
 
 import typer
 
-from kneetune.cli.common import SUBJECT_HELP, SubjectName, print_json, user_errors
+from kneetune.cli.common import SUBJECT_HELP, HeightM, MassKg, SubjectName, print_json, user_errors
 from kneetune.sim.registry import BackendName
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 
 BACKEND_HELP = "Physics engine the cycles are simulated on."
 
@@ -24,16 +23,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 @subject_app.command("show")
 def show(
     subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    mass_kg: Annotated[
-        float | None,
-        typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
-                     help="Adult body mass in kg (default 70).", show_default=False),
-    ] = None,
-    height_m: Annotated[
-        float | None,
-        typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1],
-                     help="Adult height in m (default 1.75).", show_default=False),
-    ] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
 ) -> None:
     """Print the nominal impedance (TOML) and the admissible range."""
     import math

@@ -8,9 +8,18 @@ from typing import Annotated, Any, Literal
 
 import typer
 
-from kneetune.cli.common import SUBJECT_HELP, SubjectName, fail, output_dir, output_file, print_json, user_errors
+from kneetune.cli.common import (
+    SUBJECT_HELP,
+    HeightM,
+    MassKg,
+    SubjectName,
+    fail,
+    output_dir,
+    output_file,
+    print_json,
+    user_errors,
+)
 from kneetune.sim.registry import BackendName
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS
 
 SCENARIO_HELP = "level: a fixed intact impedance; terrain: 5 random intact profiles, a switch every 20 cycles; pace."
@@ -63,12 +72,8 @@ def track(
     scenario: Annotated[ScenarioName, typer.Option(help=SCENARIO_HELP)] = "level",
     tuner: Annotated[str, typer.Option(help=TUNER_HELP)] = "dhdp",
     subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    mass_kg: Annotated[float | None, typer.Option(
-        "--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1], help=MASS_HELP,
-        show_default=False)] = None,
-    height_m: Annotated[float | None, typer.Option(
-        "--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP,
-        show_default=False)] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
     trials: Annotated[int, typer.Option(min=1, max=MAX_TRIALS,
                                         help="Trials (testing stage: per trained policy).")] = 30,

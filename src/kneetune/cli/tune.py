@@ -20,10 +20,10 @@ from typing import Annotated, Any, Literal
 import typer
 
 from kneetune.cli.common import (
-    HEIGHT_HELP,
-    MASS_HELP,
     SUBJECT_HELP,
+    HeightM,
     Interrupted,
+    MassKg,
     SubjectName,
     fail,
     output_dir,
@@ -32,7 +32,6 @@ from kneetune.cli.common import (
     user_errors,
 )
 from kneetune.sim.registry import BackendName
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuners import registry
 from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS, ExperimentConfig
 from kneetune.tuning.protocol import ProtocolConfig
@@ -152,16 +151,8 @@ def tune(
         SubjectName | None, typer.Option(help=_cfg_default(SUBJECT_HELP.rstrip("."), _DEFAULT.subject),
                                          show_default=False)
     ] = None,
-    mass_kg: Annotated[
-        float | None,
-        typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1], help=MASS_HELP,
-                     show_default=False),
-    ] = None,
-    height_m: Annotated[
-        float | None,
-        typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP,
-                     show_default=False),
-    ] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     backend: Annotated[
         BackendName | None, typer.Option(help=_cfg_default("Physics engine", _DEFAULT.backend), show_default=False)
     ] = None,
@@ -299,16 +290,8 @@ def tune(
 def reproduce(
     table: Annotated[TableName, typer.Argument(help="The paper table.", show_default=False)],
     subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    mass_kg: Annotated[
-        float | None,
-        typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1], help=MASS_HELP,
-                     show_default=False),
-    ] = None,
-    height_m: Annotated[
-        float | None,
-        typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1], help=HEIGHT_HELP,
-                     show_default=False),
-    ] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
     trials: Annotated[int, typer.Option(min=1, max=MAX_TRIALS, help="Trials per row.")] = 30,
     seed: Annotated[

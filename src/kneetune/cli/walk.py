@@ -9,10 +9,18 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from kneetune.cli.common import SUBJECT_HELP, SubjectName, output_dir, output_file, print_json, user_errors
+from kneetune.cli.common import (
+    SUBJECT_HELP,
+    HeightM,
+    MassKg,
+    SubjectName,
+    output_dir,
+    output_file,
+    print_json,
+    user_errors,
+)
 from kneetune.sim.registry import BackendName
 from kneetune.sim.results import EpisodeStart, EvaluationMode
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 
 BENCH_OUT_HELP = "Benchmarks file to update (its other sections are kept)."
 
@@ -25,16 +33,8 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 def walk(
     subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
-    mass_kg: Annotated[
-        float | None,
-        typer.Option("--mass-kg", min=ADULT_MASS_RANGE_KG[0], max=ADULT_MASS_RANGE_KG[1],
-                     help="Adult body mass in kg (default 70).", show_default=False),
-    ] = None,
-    height_m: Annotated[
-        float | None,
-        typer.Option("--height-m", min=ADULT_HEIGHT_RANGE_M[0], max=ADULT_HEIGHT_RANGE_M[1],
-                     help="Adult height in m (default 1.75).", show_default=False),
-    ] = None,
+    mass_kg: MassKg = None,
+    height_m: HeightM = None,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
     cycles: Annotated[
         int, typer.Option(min=1, max=100_000, help="Gait cycles to measure (the simulator's limit).")
