@@ -26,7 +26,6 @@ EXIT_SIGINT = 130
 MAX_LEG_CYCLES = 10_000
 MAX_SAMPLES = 100_000
 FSMName = Literal["prosthesis", "two-foot"]  # hardware.direct.LegSettings.fsm
-LEG_TUNERS = ("fpi", "dhdp")
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -69,13 +68,13 @@ def leg_run(
     """Run a tuning trial through the whole hardware path: control, tuner and watchdog processes."""
     from kneetune.hardware.direct import LegSettings
     from kneetune.hardware.plant import FaultSpec
-    from kneetune.tuners import registry
+    from kneetune.hardware.trial import leg_tuners
     from kneetune.tuning.config import ExperimentConfig
 
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")
-    if tuner not in registry.names():
-        fail(f"unknown tuner {tuner!r}; registered: {', '.join(registry.names())}")
+    if tuner not in leg_tuners():
+        fail(f"--tuner {tuner!r} is not one of {', '.join(leg_tuners())} (the tuners that run on a leg)")
     with user_errors():
         fault = FaultSpec.parse(inject) if inject else None
     output_dir(out, "--out")
