@@ -462,7 +462,7 @@ def _run(cfg: ExperimentConfig, out_dir: Path, factory: SimulatorFactory, done: 
     todo_idx = [i for i in range(cfg.trials) if i not in done]
     todo = draw_initial_table(cfg, sim, problem, todo_idx) if todo_idx else {}
     if todo:
-        _record_initial_table(out_dir, todo)
+        record_initial_table(out_dir, todo)
     workers = min(cfg.workers, len(todo)) if todo else 1
     if cfg.executor == "ray":
         results = _run_ray(cfg, factory, workers, todo)
@@ -510,7 +510,8 @@ def read_initial_table(out_dir: str | Path) -> dict[str, Any]:
     return data
 
 
-def _record_initial_table(out_dir: str | Path, draws: dict[int, InitialDraw]) -> None:
+def record_initial_table(out_dir: str | Path, draws: dict[int, InitialDraw]) -> None:
+    """Add ``draws`` to the run directory's ``initial.json`` (validated by :func:`read_initial_table`)."""
     path = Path(out_dir) / "initial.json"
     table: dict[str, Any] = dict(read_initial_table(out_dir))
     table.update({str(i): d.to_dict() for i, d in draws.items()})

@@ -53,7 +53,7 @@ from kneetune.tuners.registry import BuildContext
 from kneetune.tuning.config import ExperimentConfig, to_dict
 from kneetune.tuning.cost import StageCost
 from kneetune.tuning.env import TuningEnv
-from kneetune.tuning.experiment import protocol_dict
+from kneetune.tuning.experiment import protocol_dict, record_initial_table
 from kneetune.tuning.initial import InitialDraw
 from kneetune.tuning.noise import noise_preset
 from kneetune.tuning.problem import TuningProblem
@@ -314,7 +314,7 @@ def run_tracking(
                                      np.random.default_rng(tracking_streams(cfg.seed, tracking.stage, i)[1][0]),
                                      cfg.measurement.durations) for i in todo_idx}
     if todo:
-        _record_initial(out_dir, todo)
+        record_initial_table(out_dir, todo)
     workers = min(cfg.workers, len(todo), os.cpu_count() or 1) if todo else 1
     for i, out in _results(ctx, factory, todo, workers):
         write_trial(out_dir, i, out.seed, out.record, out.summary, out.artefacts)
@@ -408,18 +408,6 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
     }
     write_text_atomic(path, json.dumps(json_safe(doc), indent=1))
     write_text_atomic(out / "scenario.json", json.dumps(json_safe(scenario), indent=1))
-
-
-def _record_initial(out_dir: str | Path, draws: dict[int, InitialDraw]) -> None:
-    path = Path(out_dir) / "initial.json"
-    table: dict[str, Any] = {}
-    if path.exists():
-        old = read_json(path, "initial impedance table")
-        if isinstance(old, dict):
-            table.update(old)
-    table.update({str(i): d.to_dict() for i, d in draws.items()})
-    write_text_atomic(path, json.dumps(dict(sorted(table.items(), key=lambda kv: int(kv[0]))), indent=1))
-
 
 
 def trial_record_path(run_dir: str | Path, trial: int) -> Path:
