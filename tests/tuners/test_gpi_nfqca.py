@@ -70,8 +70,9 @@ def nfqca(seed: int) -> NFQCALearner:
     return lr
 
 
-def test_gpi_reaches_the_lq_optimum() -> None:
-    lr = gpi(0)
+@pytest.mark.parametrize("networks", ["compiled", "numpy"])
+def test_gpi_reaches_the_lq_optimum(networks: str) -> None:
+    lr = gpi(0, networks=networks)
     assert lr.iteration == 10 and lr.value_fits == 10 * (lr.config.value_updates + 1)
     assert cost_ratio(lr.actor) < 1.1
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,7 +45,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.tuners.base import PerPhaseTuner
-from kneetune.tuners.networks import MLP, fit, rprop
+from kneetune.tuners.networks import (
+    IMPLEMENTATIONS,
+    MLP,
+    RPROP_STEP0,
+    RPROP_STEP_MAX,
+    RPROP_STEP_MIN,
+    compiled_kernels,
+    fit,
+    rprop,
+)
 from kneetune.tuners.registry import BuildContext, TunerSpec
 
 Array = NDArray[np.float64]
@@ -74,8 +84,13 @@ class GPIConfig:
     """Ridge of the model's least squares, relative to the regressor's scale."""
     init_weight: float = 0.5
     """Initial weights uniform in [-init_weight, init_weight]."""
+    networks: str = "compiled"
+    """Training implementation (``networks.IMPLEMENTATIONS``): "compiled" (numba kernels; the NumPy
+    reference when numba is unavailable) or "numpy" (the reference).  Equal to rounding, not bitwise."""
 
     def __post_init__(self) -> None:
+        if self.networks not in IMPLEMENTATIONS:
+            raise ValueError(f"GPI networks = {self.networks!r} must be one of {', '.join(IMPLEMENTATIONS)}")
         for name in ("batch_size", "critic_hidden", "actor_hidden", "critic_epochs", "actor_epochs",
                      "model_samples"):
             v = getattr(self, name)
@@ -107,13 +122,36 @@ def fit_affine_model(x: Array, u: Array, xn: Array, ridge: float) -> Array:
     return np.asarray(np.linalg.solve(lhs, z.T @ xn), dtype=float)
 
 
+def improvement_objective(actor: MLP, critic: MLP, x: Array, theta: Array, r_x: Array, r_u: Array,
+                          discount: float) -> Callable[[Array], tuple[float, Array]]:
+    """The policy improvement's objective ``mean[U(x, a(x)) + gamma V(F(x, a(x)))]`` over the batch
+    states ``x`` and its gradient in the actor's weights, through the frozen critic and the affine
+    model ``theta`` (the NumPy reference; sets the actor's weights as it goes)."""
+    n, n_x = x.shape
+    n_u = len(r_u)
+    b_in = theta[n_x:n_x + n_u]  # dF/du' (n_u, n_x)
+
+    def loss_grad(p: Array) -> tuple[float, Array]:
+        actor.set_params(p)
+        u, cache = actor.forward(x)
+        xn = np.hstack([x, u, np.ones((n, 1))]) @ theta
+        v, vcache = critic.forward(xn)
+        _, dv_dxn = critic.backward(vcache, np.ones((n, 1)))
+        loss = float(np.mean((x * x) @ r_x + (u * u) @ r_u + discount * v[:, 0]))
+        du = (2.0 * u * r_u + discount * dv_dxn @ b_in.T) / n
+        g, _ = actor.backward(cache, du)
+        return loss, g
+
+    return loss_grad
+
+
 class GPILearner:
     """One phase's GPI (implements :class:`~kneetune.tuners.base.PhaseTuner`)."""
 
     def __init__(self, config: GPIConfig, rng: np.random.Generator, r_x: Array, r_u: Array,
                  n_state: int = 2, n_action: int = 3) -> None:
         self.config = config
-        self.r_x, self.r_u = np.asarray(r_x, dtype=float), np.asarray(r_u, dtype=float)
+        self.r_x, self.r_u = np.array(r_x, dtype=float), np.array(r_u, dtype=float)  # contiguous (kernels)
         self.n_state, self.n_action = n_state, n_action
         self.critic = MLP(n_state, config.critic_hidden, 1, rng, init=config.init_weight)
         self.actor = MLP(n_state, config.actor_hidden, n_action, rng, init=config.init_weight, output="bipolar")
@@ -166,7 +204,8 @@ class GPILearner:
         c = self.cost(x, u)
         for _ in range(cfg.value_updates + 1):  # V_{i,0} .. V_{i,N_i}
             target = c + cfg.discount * self.critic(xn)[:, 0]
-            self.last_value_error = fit(self.critic, x, target[:, None], epochs=cfg.critic_epochs)
+            self.last_value_error = fit(self.critic, x, target[:, None], epochs=cfg.critic_epochs,
+                                        implementation=cfg.networks)
             self.value_fits += 1
         self.iteration += 1
 
@@ -175,22 +214,16 @@ class GPILearner:
         cfg = self.config
         if self.theta is None:
             raise RuntimeError("GPI has no transition model before its first iteration")
-        b_in = self.theta[self.n_state:self.n_state + self.n_action]  # dF/du' (n_u, n_x)
-        n = len(x)
-
-        def loss_grad(p: Array) -> tuple[float, Array]:
-            self.actor.set_params(p)
-            u, cache = self.actor.forward(x)
-            xn = self.model(x, u)
-            v, vcache = self.critic.forward(xn)
-            _, dv_dxn = self.critic.backward(vcache, np.ones((n, 1)))
-            loss = float(np.mean(self.cost(x, u) + cfg.discount * v[:, 0]))
-            du = (2.0 * u * self.r_u + cfg.discount * dv_dxn @ b_in.T) / n
-            g, _ = self.actor.backward(cache, du)
-            return loss, g
-
-        p, _, _ = rprop(self.actor.params(), loss_grad, epochs=cfg.actor_epochs)
-        self.actor.set_params(p)
+        k = compiled_kernels(cfg.networks)
+        if k is not None:
+            p = k.gpi_improve(self.actor.params(), self.actor.shape[1], self.critic.params(), self.critic.shape[1],
+                              np.ascontiguousarray(x), np.ascontiguousarray(self.theta), self.r_x, self.r_u,
+                              cfg.discount, cfg.actor_epochs, RPROP_STEP0, RPROP_STEP_MIN, RPROP_STEP_MAX)
+        else:
+            loss_grad = improvement_objective(self.actor, self.critic, x, self.theta, self.r_x, self.r_u,
+                                              cfg.discount)
+            p, _, _ = rprop(self.actor.params(), loss_grad, epochs=cfg.actor_epochs)
+        self.actor.set_params(np.asarray(p, dtype=float))
 
     def stats(self) -> dict[str, Any]:
         return {"iterations": self.iteration, "value_fits": self.value_fits, "value_error": self.last_value_error}

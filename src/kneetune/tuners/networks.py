@@ -6,18 +6,52 @@ units) and a linear, bipolar-sigmoid (bounded actions) or logistic output.
 Gradients with respect to the weights and to the input are exact
 (back-propagation); :func:`rprop` is iRprop- (Igel and Huesken 2000), the batch
 learning rule of Riedmiller's NFQ/NFQCA.
+
+Two implementations of the training, selected by the learners' ``networks`` setting
+(:data:`IMPLEMENTATIONS`): ``"numpy"``, this module's reference, and ``"compiled"``, the
+numba kernels of :mod:`kneetune.tuners._network_kernels` (one call per training, no
+NumPy call per epoch).  They agree to rounding, not bitwise (another summation
+order), so a trial's outcome can differ between them; the setting is part of the
+tuner's config and so of every run's record.  ``"compiled"`` falls back to the
+reference when numba is missing or disabled, and :func:`kernels` says so in one line.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 OUTPUTS = ("linear", "bipolar", "logistic")
+IMPLEMENTATIONS = ("compiled", "numpy")
+#: iRprop- settings shared by both implementations (step0, step_min, step_max)
+RPROP_STEP0, RPROP_STEP_MIN, RPROP_STEP_MAX = 0.05, 1e-8, 1.0
+
+
+@functools.cache
+def kernels() -> tuple[ModuleType | None, str]:
+    """(the compiled kernel module, or None for the NumPy reference; a one-line description)."""
+    try:
+        import numba
+    except (ImportError, OSError) as exc:  # OSError: llvmlite's shared library failed to load
+        return None, f"NumPy reference (numba not importable: {type(exc).__name__}: {exc})"
+    if getattr(numba.config, "DISABLE_JIT", False):
+        return None, "NumPy reference (NUMBA_DISABLE_JIT is set)"
+    from kneetune.tuners import _network_kernels
+
+    return _network_kernels, f"numba {numba.__version__} kernels"
+
+
+def compiled_kernels(implementation: str) -> ModuleType | None:
+    """The kernel module when ``implementation`` is ``"compiled"`` and numba works, else None."""
+    if implementation not in IMPLEMENTATIONS:
+        raise ValueError(f"network implementation {implementation!r} is not one of {', '.join(IMPLEMENTATIONS)}")
+    return kernels()[0] if implementation == "compiled" else None
 
 
 def bipolar(v: Array) -> Array:
@@ -96,7 +130,7 @@ class MLP:
 
 
 def rprop(params: Array, loss_grad: Callable[[Array], tuple[float, Array]], *, epochs: int,
-          step0: float = 0.05, step_min: float = 1e-8, step_max: float = 1.0,
+          step0: float = RPROP_STEP0, step_min: float = RPROP_STEP_MIN, step_max: float = RPROP_STEP_MAX,
           tolerance: float = 0.0) -> tuple[Array, float, int]:
     """iRprop- on a batch loss; returns (params, final loss, epochs run).  Stops early when
     the loss is at most ``tolerance``."""
@@ -117,10 +151,18 @@ def rprop(params: Array, loss_grad: Callable[[Array], tuple[float, Array]], *, e
     return p, loss, epochs
 
 
-def fit(net: MLP, z: Array, y: Array, *, epochs: int, tolerance: float = 0.0) -> float:
+def fit(net: MLP, z: Array, y: Array, *, epochs: int, tolerance: float = 0.0,
+        implementation: str = "numpy") -> float:
     """Batch least-squares regression of ``net(z)`` on ``y`` by Rprop; returns the mean squared error."""
     y = np.atleast_2d(np.asarray(y, dtype=float)).reshape(len(z), -1)
     n = len(z)
+    k = compiled_kernels(implementation)
+    if k is not None:
+        p, half, _ = k.fit(net.params(), net.shape[1], OUTPUTS.index(net.output),
+                           np.ascontiguousarray(z, dtype=float), np.ascontiguousarray(y), epochs, tolerance,
+                           RPROP_STEP0, RPROP_STEP_MIN, RPROP_STEP_MAX)
+        net.set_params(np.asarray(p, dtype=float))
+        return 2.0 * float(half)
 
     def loss_grad(p: Array) -> tuple[float, Array]:
         net.set_params(p)

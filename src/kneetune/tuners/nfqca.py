@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +35,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.tuners.base import PerPhaseTuner
-from kneetune.tuners.networks import MLP, fit, rprop
+from kneetune.tuners.networks import (
+    IMPLEMENTATIONS,
+    MLP,
+    RPROP_STEP0,
+    RPROP_STEP_MAX,
+    RPROP_STEP_MIN,
+    compiled_kernels,
+    fit,
+    rprop,
+)
 from kneetune.tuners.registry import BuildContext, TunerSpec
 
 Array = NDArray[np.float64]
@@ -64,8 +74,13 @@ class NFQCAConfig:
     """Gaussian exploration on the scaled action (FPI's 1 % of the impedance)."""
     init_weight: float = 0.5
     """Initial weights uniform in [-init_weight, init_weight]."""
+    networks: str = "compiled"
+    """Training implementation (``networks.IMPLEMENTATIONS``): "compiled" (numba kernels; the NumPy
+    reference when numba is unavailable) or "numpy" (the reference).  Equal to rounding, not bitwise."""
 
     def __post_init__(self) -> None:
+        if self.networks not in IMPLEMENTATIONS:
+            raise ValueError(f"NFQCA networks = {self.networks!r} must be one of {', '.join(IMPLEMENTATIONS)}")
         for name in ("pattern_size", "update_every", "iterations", "critic_hidden", "actor_hidden",
                      "critic_epochs", "actor_epochs"):
             v = getattr(self, name)
@@ -82,6 +97,22 @@ class NFQCAConfig:
 
     def label(self) -> str:
         return f"nfqca-D{self.pattern_size}"
+
+
+def actor_objective(actor: MLP, critic: MLP, s: Array) -> Callable[[Array], tuple[float, Array]]:
+    """The actor's objective ``mean_s Q(s, pi_w(s))`` (critic scale) and its gradient in the actor's
+    weights through the frozen critic (the NumPy reference; sets the actor's weights as it goes)."""
+    n, n_s = s.shape
+
+    def loss_grad(p: Array) -> tuple[float, Array]:
+        actor.set_params(p)
+        u, cache = actor.forward(s)
+        qv, qcache = critic.forward(np.hstack([s, u]))
+        _, dz = critic.backward(qcache, np.full((n, 1), 1.0 / n))
+        g, _ = actor.backward(cache, dz[:, n_s:])
+        return float(np.mean(qv)), g
+
+    return loss_grad
 
 
 class NFQCALearner:
@@ -134,19 +165,16 @@ class NFQCALearner:
         y = np.clip(target / self.q_max, 1e-4, 1.0 - 1e-4)
         if cfg.reset_critic:
             self.critic.reset(self.rng)
-        self.last_critic_error = fit(self.critic, np.hstack([s, a]), y[:, None], epochs=cfg.critic_epochs)
-        n = len(s)
-
-        def loss_grad(p: Array) -> tuple[float, Array]:
-            self.actor.set_params(p)
-            u, cache = self.actor.forward(s)
-            qv, qcache = self.critic.forward(np.hstack([s, u]))
-            _, dz = self.critic.backward(qcache, np.full((n, 1), 1.0 / n))
-            g, _ = self.actor.backward(cache, dz[:, self.n_state:])
-            return float(np.mean(qv)), g
-
-        p, _, _ = rprop(self.actor.params(), loss_grad, epochs=cfg.actor_epochs)
-        self.actor.set_params(p)
+        self.last_critic_error = fit(self.critic, np.hstack([s, a]), y[:, None], epochs=cfg.critic_epochs,
+                                     implementation=cfg.networks)
+        k = compiled_kernels(cfg.networks)
+        if k is not None:
+            p = k.nfqca_actor(self.actor.params(), self.actor.shape[1], self.n_action, self.critic.params(),
+                              self.critic.shape[1], np.ascontiguousarray(s), cfg.actor_epochs, RPROP_STEP0,
+                              RPROP_STEP_MIN, RPROP_STEP_MAX)
+        else:
+            p, _, _ = rprop(self.actor.params(), actor_objective(self.actor, self.critic, s), epochs=cfg.actor_epochs)
+        self.actor.set_params(np.asarray(p, dtype=float))
         self.updates += 1
 
     def stats(self) -> dict[str, Any]:

@@ -22,7 +22,7 @@ import numpy as np
 from kneetune.report.benchmarks_md import section_preamble, update_section
 from kneetune.subjects import make_subject
 from kneetune.tuners import registry
-from kneetune.tuners.registry import BuildContext
+from kneetune.tuners.registry import BuildContext, TunerSpec
 from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.cost import StageCost
 from kneetune.tuning.experiment import ProgressReport, RunInterrupted, SimulatorFactory
@@ -42,22 +42,24 @@ class TunerTiming:
     thread waited for a core (on a loaded machine the wall-clock maximum is mostly that wait)."""
 
 
-def _fpi(**kw: Any) -> Callable[[Any], Any]:
+def _with(**kw: Any) -> Callable[[Any], Any]:
     return lambda c: dataclasses.replace(c, **kw)
 
 
 #: (label, tuner, settings transform) of the timed tuners
 TIMED: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
-    ("fpi-batch-adaptive", "fpi", _fpi(mode="batch")),
-    ("fpi-incremental", "fpi", _fpi(mode="incremental")),
-    ("fpi-incremental-per", "fpi", _fpi(mode="incremental", prioritized=True)),
+    ("fpi-batch-adaptive", "fpi", _with(mode="batch")),
+    ("fpi-incremental", "fpi", _with(mode="incremental")),
+    ("fpi-incremental-per", "fpi", _with(mode="incremental", prioritized=True)),
     ("dhdp", "dhdp", lambda c: c),
     ("pice-online", "pice", lambda c: c),
     ("gpi", "gpi", lambda c: c),
+    ("gpi-numpy", "gpi", _with(networks="numpy")),
     ("nfqca", "nfqca", lambda c: c),
+    ("nfqca-numpy", "nfqca", _with(networks="numpy")),
     ("newton", "newton", lambda c: c),
-    ("newton-joint", "newton", _fpi(structure="joint")),
-    ("newton-phase", "newton", _fpi(structure="phase")),
+    ("newton-joint", "newton", _with(structure="joint")),
+    ("newton-phase", "newton", _with(structure="phase")),
 )
 
 
@@ -65,6 +67,31 @@ def _synthetic_problem() -> TuningProblem:
     s = make_subject("tutorial")
     target = Target((0.3, 0.08, 1.0, 0.0), (0.18, 0.36, 0.29, 0.29), "synthetic")
     return TuningProblem(target, s.impedance_range, stage_cost=StageCost((1.0, 1.0), (0.1, 0.2, 0.1)))
+
+
+#: untimed updates before each tuner's timed ones (enough for GPI's and NFQCA's first training)
+WARMUP_UPDATES = 50
+
+
+def _drive(spec: TunerSpec[Any], config: Any, problem: TuningProblem, seed: int,
+           updates: int) -> tuple[list[float], list[float]]:
+    """``updates`` 4-phase updates of a new tuner on a random linear system: (wall, CPU) seconds each."""
+    rng = np.random.default_rng(seed)
+    tuner = spec.build(config, BuildContext(problem, np.random.default_rng(seed)))
+    b = rng.normal(scale=0.1, size=(4, 2, 3))
+    x = rng.uniform(-0.5, 0.5, (4, 2))
+    u = np.clip(tuner.act(x, rng), -1, 1)
+    times, cpu = [], []
+    for _ in range(updates):
+        xn = x + np.einsum("mij,mj->mi", b, u) + rng.normal(scale=0.01, size=(4, 2))
+        cost = problem.cost(x, u)
+        t0, c0 = time.perf_counter(), time.thread_time()
+        tuner.observe(x, u, cost, xn)
+        un = tuner.act(xn, rng)
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+        x, u = np.clip(xn, -1, 1), np.clip(un, -1, 1)
+    return times, cpu
 
 
 def time_tuners(updates: int = 400, seed: int = 0) -> list[TunerTiming]:
@@ -75,21 +102,9 @@ def time_tuners(updates: int = 400, seed: int = 0) -> list[TunerTiming]:
     out = []
     for label, name, transform in TIMED:
         spec = registry.get(name)
-        rng = np.random.default_rng(seed)
-        tuner = spec.build(transform(spec.default_config()), BuildContext(problem, np.random.default_rng(seed)))
-        b = rng.normal(scale=0.1, size=(4, 2, 3))
-        x = rng.uniform(-0.5, 0.5, (4, 2))
-        u = np.clip(tuner.act(x, rng), -1, 1)
-        times, cpu = [], []
-        for _ in range(updates):
-            xn = x + np.einsum("mij,mj->mi", b, u) + rng.normal(scale=0.01, size=(4, 2))
-            cost = problem.cost(x, u)
-            t0, c0 = time.perf_counter(), time.thread_time()
-            tuner.observe(x, u, cost, xn)
-            un = tuner.act(xn, rng)
-            times.append(time.perf_counter() - t0)
-            cpu.append(time.thread_time() - c0)
-            x, u = np.clip(xn, -1, 1), np.clip(un, -1, 1)
+        # untimed first, so that the timed updates leave out loading compiled kernels (once per process)
+        _drive(spec, transform(spec.default_config()), problem, seed, WARMUP_UPDATES)
+        times, cpu = _drive(spec, transform(spec.default_config()), problem, seed, updates)
         t = np.array(times) * 1e6
         out.append(TunerTiming(label, float(t.mean()), float(t.max()), float(t.mean() / 4),
                                float(np.max(cpu) * 1e6)))
@@ -102,12 +117,15 @@ def tuners_section(rows: list[TunerTiming], command: str) -> str:
         "",
         section_preamble(command),
         "One update = the four phase learners' `observe` + `act` (one gait cycle); "
-        "synthetic transitions, no simulator. FPI batch mode evaluates once per batch, "
+        "synthetic transitions, no simulator; each tuner first runs 50 untimed updates on a separate instance "
+        "(loading compiled kernels). FPI batch mode evaluates once per batch, "
         "so its worst case is the update that solves eq. (26) and improves the policy.",
         "",
         "The slowest update is given in wall-clock time and in the thread's CPU time (without the time "
         "spent waiting for a core, which dominates the wall-clock maximum on a loaded machine). "
-        "Newton and its joint / per-phase variants are one joint tuner: 'per phase' is a quarter of its update.",
+        "Newton and its joint / per-phase variants are one joint tuner: 'per phase' is a quarter of its update. "
+        "GPI and NFQCA train their networks with the compiled kernels by default; the `-numpy` rows are the "
+        "same learners on the NumPy reference, measured in the same run.",
         "",
         "| tuner | mean per update [us] | slowest update [us] | slowest update, CPU time [us] "
         "| mean per phase learner [us] |",
