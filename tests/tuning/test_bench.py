@@ -25,8 +25,8 @@ def test_tuning_benchmark_writes_its_section(tmp_path: Path) -> None:
 def test_tuner_timing(tmp_path: Path) -> None:
     rows = time_tuners(updates=30)
     assert {r.name for r in rows} == {"fpi-batch-adaptive", "fpi-incremental", "fpi-incremental-per", "dhdp",
-                                      "pice-online", "gpi", "gpi-numpy", "nfqca", "nfqca-numpy", "newton", "newton-joint",
-                                      "newton-phase"}
+                                      "pice-online", "gpi", "gpi-numpy", "nfqca", "nfqca-numpy", "newton",
+                                      "newton-joint", "newton-phase"}
     assert all(r.max_us >= r.mean_us > 0 and r.max_cpu_us > 0 for r in rows)
     write_tuners_section(tmp_path / "B.md", rows, "kneetune bench tuners")
     assert "bench:tuners" in (tmp_path / "B.md").read_text()
