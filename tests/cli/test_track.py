@@ -13,7 +13,7 @@ from tests.conftest import require_backend
 TRACK_KEYS = {
     "scenario", "tuner", "stage", "subject", "backend", "trials", "success_rate", "tuning_steps_mean",
     "tuning_steps_std", "rms_peak_error_rad_initial", "rms_peak_error_rad_final",
-    "rms_duration_error_pct_initial", "rms_duration_error_pct_final", "per_trial",
+    "rms_duration_error_pct_initial", "rms_duration_error_pct_final", "per_trial", "contact",
 }
 
 
@@ -26,6 +26,8 @@ TRACK_KEYS = {
         (["track", "--pace-sequence", "100,110"], "--pace-sequence applies to --scenario pace only"),
         (["track", "--tuner", "nope"], "tuner 'nope'"),
         (["track", "--walk", "hop"], "--walk 'hop'"),
+        (["track", "--contact", "sticky"], "--contact 'sticky'"),
+        (["bench", "continuous", "--contact", "ice"], "--contact 'ice'"),
         (["track", "--noise", "human"], "--noise 'human'"),
         (["track", "--trials", "0"], "--trials 0"),
         (["track", "--policies", "does-not-exist"], "--policies"),
@@ -48,5 +50,7 @@ def test_track_prints_the_issues_json_object_and_draws_the_profiles(tmp_path: Pa
     assert set(doc) == TRACK_KEYS
     assert doc["scenario"] == "level" and doc["stage"] == "train" and doc["trials"] == 1
     assert doc["rms_peak_error_rad_initial"] > 0
+    assert doc["contact"]["variant"] == "tracking" and doc["contact"]["friction"] == 0.4  # the default
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["contact"] == doc["contact"]
     assert (tmp_path / "trial.png").stat().st_size > 10_000
     assert (tmp_path / "run" / "summary.json").exists()

@@ -48,10 +48,28 @@ def test_walks_sixty_cycles_at_nominal_without_falling(mujoco: None, name: str) 
     assert np.all(peaks.std(axis=0) < 1.5)  # cycle-to-cycle jitter well below the 1.5 deg tolerance x 1
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", ["tutorial", "adult"])
-def test_walks_five_hundred_cycles_at_nominal_without_falling(mujoco: None, name: str) -> None:
-    s = make_subject(name)
+def test_on_the_tracking_contact_the_two_knees_walk_alike_and_on_the_preset_contact_they_limp(
+        mujoco: None, name: str) -> None:
+    tolerance_deg = np.degrees(0.0263)  # Table II's peak tolerance
+    asym = {}
+    for contact in ("tracking", "preset"):
+        s = make_subject(name).with_contact(contact)
+        sim = make_continuous_simulator("mujoco", s)
+        res = [sim.walk(s.nominal_impedance) for _ in range(40)]
+        assert sim.falls == 0
+        cycles = [r.cycles[0] for r in res[10:]]
+        diff = _features(cycles, "prosthetic")[:, :4] - _features(cycles, "intact")[:, :4]
+        asym[contact] = np.abs(np.degrees(diff.mean(axis=0)))
+    assert np.all(asym["tracking"] < 0.2 * tolerance_deg)  # symmetric: eq. (8)'s error ~0 at nominal
+    assert asym["preset"][:2].max() > tolerance_deg  # the limp of docs/tracking.md (STF/STE)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("contact", ["tracking", "preset"])
+@pytest.mark.parametrize("name", ["tutorial", "adult"])
+def test_walks_five_hundred_cycles_at_nominal_without_falling(mujoco: None, name: str, contact: str) -> None:
+    s = make_subject(name).with_contact(contact)
     sim = make_continuous_simulator("mujoco", s)
     for _ in range(500):
         assert not sim.walk(s.nominal_impedance).fell
@@ -139,3 +157,20 @@ def test_walking_at_another_pace_changes_the_cycle_as_the_hips_do(mujoco: None) 
     assert sim.falls == 0
     # the cycle follows the hip period (x 1.12^-0.5 = 0.945) within a few ms once settled
     assert faster[-1] == pytest.approx(np.mean(base) * 1.12**-0.5, abs=0.01)
+
+
+def test_a_tracking_run_on_the_preset_contact_walks_the_presets_walker_and_by_default_the_tracking_one(
+        mujoco: None) -> None:
+    from functools import partial
+
+    from kneetune.tuning.config import ExperimentConfig, with_overrides
+    from kneetune.tuning.track_run import build_context
+    from kneetune.tuning.tracking import TrackingConfig
+
+    factory = partial(make_continuous_simulator, "mujoco")
+    for name in ("tutorial", "adult"):
+        cfg = with_overrides(ExperimentConfig(), subject=name)
+        s = make_subject(name)
+        # the walker the tracking experiment used before it had a contact of its own
+        assert build_context(cfg, TrackingConfig(contact="preset"), factory).sim.subject == s
+        assert build_context(cfg, TrackingConfig(), factory).sim.subject == s.with_contact("tracking") != s

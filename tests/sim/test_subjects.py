@@ -46,3 +46,36 @@ def test_each_single_parameter_extreme_of_the_admissible_range_walks(name):
             if res.fell:
                 falls.append((i, j, edge, res.fall_reason))
     assert falls == []
+
+
+# -- the tracking experiment's contact ----------------------------------------
+def test_every_preset_has_a_tracking_contact_that_scaled_adults_inherit():
+    import dataclasses
+
+    from kneetune.sim.mjcf import build_mjcf
+    from kneetune.subjects.model import ContactModel
+
+    for name in ("tutorial", "adult"):
+        s = make_subject(name)
+        assert s.contact == ContactModel()  # the regulation experiments' walker keeps the preset contact
+        assert s.with_contact("preset") is s
+        t = s.with_contact("tracking")
+        assert t.contact == s.tracking_contact != s.contact
+        # only MuJoCo's friction and damping ratio change (OpenSim keeps its Hunt-Crossley contact)
+        assert dataclasses.replace(t.contact, friction=s.contact.friction,
+                                   mujoco_solref=s.contact.mujoco_solref) == s.contact
+        assert build_mjcf(t) != build_mjcf(s) and build_mjcf(s.with_contact("preset")) == build_mjcf(s)
+    big = make_subject("adult", mass_kg=95.0, height_m=1.9)
+    assert big.tracking_contact == make_subject("adult").tracking_contact
+    assert big.with_contact("tracking").nominal_impedance == big.nominal_impedance
+    with pytest.raises(ValueError, match="contact 'ice' is not one of tracking, preset"):
+        make_subject("tutorial").with_contact("ice")
+
+
+def test_a_contact_model_is_validated():
+    from kneetune.subjects.model import ContactModel
+
+    with pytest.raises(ValueError, match="friction = 0.0 must be a positive"):
+        ContactModel(friction=0.0)
+    with pytest.raises(ValueError, match="mujoco_solref"):
+        ContactModel(mujoco_solref=(0.002, -1.0))

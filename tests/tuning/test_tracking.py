@@ -32,7 +32,7 @@ from tests.tuning.tracking_fakes import FakeTrackingWalker, fake_tracking_factor
 TRACK_KEYS = {
     "scenario", "tuner", "stage", "subject", "backend", "trials", "success_rate", "tuning_steps_mean",
     "tuning_steps_std", "rms_peak_error_rad_initial", "rms_peak_error_rad_final",
-    "rms_duration_error_pct_initial", "rms_duration_error_pct_final", "per_trial",
+    "rms_duration_error_pct_initial", "rms_duration_error_pct_final", "per_trial", "contact",
 }
 
 
@@ -61,6 +61,12 @@ def test_pace_scales_the_hip_period_and_amplitude_together() -> None:
     assert pace_variation(100) == NOMINAL_GAIT
     with pytest.raises(ValueError, match="pace 160"):
         pace_variation(160)
+
+
+def test_the_tracking_contact_is_the_default_and_validated() -> None:
+    assert TrackingConfig().contact == "tracking" and TrackingConfig(contact="preset").contact == "preset"
+    with pytest.raises(ValueError, match="tracking contact 'sticky' is not one of tracking, preset"):
+        TrackingConfig(contact="sticky")
 
 
 def test_tracking_config_picks_the_stage_sequence_and_validates() -> None:
@@ -205,6 +211,24 @@ def test_a_tracking_run_gives_the_issues_json_and_resumes(tmp_path: Path) -> Non
     assert s2["per_trial"] == s1["per_trial"]
     with pytest.raises(ValueError, match="different tracking run"):
         run_tracking(_cfg("dhdp", 2), TrackingConfig(scenario="pace"), out, fake_tracking_factory)
+    with pytest.raises(ValueError, match="different tracking run"):
+        run_tracking(_cfg("dhdp", 2), TrackingConfig(contact="preset"), out, fake_tracking_factory)
+
+
+def test_a_run_records_its_contact_and_one_from_before_it_resumes_as_the_preset_contact(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    s1 = run_tracking(_cfg("dhdp", 1), TrackingConfig(contact="preset"), out, fake_tracking_factory)
+    assert s1["contact"]["variant"] == "preset" and s1["contact"]["friction"] == 0.8
+    conf = json.loads((out / "config.json").read_text())
+    assert conf["tracking"]["contact"] == "preset" and conf["contact"] == s1["contact"]
+    del conf["tracking"]["contact"]  # a run directory written before the tracking contact existed
+    (out / "config.json").write_text(json.dumps(conf))
+    assert run_tracking(_cfg("dhdp", 1), TrackingConfig(contact="preset"), out,
+                        fake_tracking_factory)["per_trial"] == s1["per_trial"]
+    with pytest.raises(ValueError, match="different tracking run"):
+        run_tracking(_cfg("dhdp", 1), TrackingConfig(), out, fake_tracking_factory)
+    tracked = run_tracking(_cfg("dhdp", 1), TrackingConfig(), tmp_path / "tracking", fake_tracking_factory)
+    assert tracked["contact"]["variant"] == "tracking" and tracked["contact"]["friction"] == 0.4
 
 
 def test_the_testing_stage_starts_every_trial_from_a_trained_policy(tmp_path: Path) -> None:

@@ -3,9 +3,11 @@
 ``kneetune bench continuous`` walks each preset ``cycles`` consecutive gait
 cycles at its nominal impedance on the continuous simulator
 (:class:`~kneetune.sim.continuous.ContinuousSimulator`, from the nominal heel
-strike) and reports, per knee and feature, the mean and standard deviation
-over all cycles and the change of the mean from the first to the last tenth
-of the walk (the drift), with the falls and the CPU time per cycle.
+strike), on the tracking experiment's contact and on the preset's
+(:meth:`~kneetune.subjects.model.Subject.with_contact`), and reports, per
+knee and feature, the mean and standard deviation over all cycles and the
+change of the mean from the first to the last tenth of the walk (the
+drift), with the falls and the CPU time per cycle.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class Drift:
 
     subject: str
     backend: str
+    contact: str  #: the contact variant (tracking, preset)
     cycles: int
     falls: int
     cpu_ms_per_cycle: float  #: process CPU time (robust to a shared machine's load)
@@ -45,7 +48,8 @@ class Drift:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "subject": self.subject, "backend": self.backend, "cycles": self.cycles, "falls": self.falls,
+            "subject": self.subject, "backend": self.backend, "contact": self.contact, "cycles": self.cycles,
+            "falls": self.falls,
             "cpu_ms_per_cycle": self.cpu_ms_per_cycle, "cycle_s_mean": self.cycle_s_mean,
             "cycle_s_sd": self.cycle_s_sd, "mean": self.mean, "sd": self.sd, "drift": self.drift,
         }
@@ -53,15 +57,15 @@ class Drift:
     def describe(self) -> str:
         pm = self.mean["prosthetic_peak_deg"]
         ps = self.sd["prosthetic_peak_deg"]
-        return (f"{self.subject} ({self.backend}): {self.cycles} cycles, {self.falls} falls, "
+        return (f"{self.subject} ({self.backend}, {self.contact} contact): {self.cycles} cycles, {self.falls} falls, "
                 f"{self.cpu_ms_per_cycle:.1f} ms CPU/cycle; prosthetic peaks "
                 + ", ".join(f"{n} {m:.2f} +- {s:.2f}" for n, m, s in zip(PHASE_NAMES, pm, ps, strict=True))
                 + " deg")
 
 
-def drift(subject: str, backend: str = "mujoco", cycles: int = 500) -> Drift:
-    """Walk ``cycles`` cycles of ``subject`` at its nominal impedance and measure the drift."""
-    s = make_subject(subject)
+def drift(subject: str, backend: str = "mujoco", cycles: int = 500, contact: str = "tracking") -> Drift:
+    """Walk ``cycles`` cycles of ``subject`` on its ``contact`` at its nominal impedance and measure the drift."""
+    s = make_subject(subject).with_contact(contact)
     sim = make_continuous_simulator(backend, s)
     imp = s.nominal_impedance
     rows: dict[str, list[Array]] = {k: [] for k in ("prosthetic_peak_deg", "prosthetic_duration_ms",
@@ -87,7 +91,7 @@ def drift(subject: str, backend: str = "mujoco", cycles: int = 500) -> Drift:
         mean[key] = a.mean(axis=0).tolist() if len(a) else [math.nan] * 4
         sd[key] = a.std(axis=0, ddof=1).tolist() if len(a) > 1 else [math.nan] * 4
         dr[key] = (a[-tenth:].mean(axis=0) - a[:tenth].mean(axis=0)).tolist() if len(a) else [math.nan] * 4
-    return Drift(s.name, backend, cycles, sim.falls, cpu, mean, sd, dr,
+    return Drift(s.name, backend, contact, cycles, sim.falls, cpu, mean, sd, dr,
                  float(np.mean(length)) if length else math.nan,
                  float(np.std(length, ddof=1)) if len(length) > 1 else math.nan)
 
@@ -96,9 +100,10 @@ def markdown(rows: list[Drift], command: str) -> str:
     lines = ["## Continuous walking at the nominal impedance", "", section_preamble(command),
              "Mean +- sd over all cycles, and drift (mean of the last tenth minus mean of the first tenth); "
              "peaks in deg, durations (transition definition) in ms.  The last rows are the tracking error "
-             "of eq. (8) at the nominal impedance: the walker limps (docs/tracking.md).", ""]
+             "of eq. (8) at the nominal impedance: on the preset's contact the walker limps, on the tracking "
+             "contact it does not (MuJoCo; docs/tracking.md, \"The tracking walker\").", ""]
     for r in rows:
-        lines += [f"**{r.subject}** ({r.backend}): {r.cycles} cycles, {r.falls} falls, cycle "
+        lines += [f"**{r.subject}** ({r.backend}, {r.contact} contact): {r.cycles} cycles, {r.falls} falls, cycle "
                   f"{r.cycle_s_mean:.4f} +- {r.cycle_s_sd:.4f} s, {r.cpu_ms_per_cycle:.1f} ms of CPU per cycle "
                   "(with the intact look-ahead)", "",
                   "| knee | feature | " + " | ".join(PHASE_NAMES) + " |", "|---|---|---|---|---|---|"]

@@ -23,6 +23,8 @@ from kneetune.sim.registry import BackendName
 from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS
 
 SCENARIO_HELP = "level: a fixed intact impedance; terrain: 5 random intact profiles, a switch every 20 cycles; pace."
+CONTACT_HELP = ("tracking: the subject's tracking contact (MuJoCo: a symmetric gait at equal impedance); "
+                "preset: the regulation experiments' contact (the continuous gait limps).")
 WALK_HELP = "continuous: the walker keeps walking; episodic: each update from the nominal heel strike."
 TUNER_HELP = "A registered tuner (fpi, dhdp, oracle: a reference, ...)."
 MASS_HELP = "Adult body mass in kg (default 70)."
@@ -65,6 +67,7 @@ def parse_paces(text: str | None) -> tuple[int, ...] | None:
 
 ScenarioName = Literal["level", "terrain", "pace"]  # tuning.tracking.Scenario
 WalkName = Literal["continuous", "episodic"]  # tuning.tracking.WALKS
+ContactName = Literal["tracking", "preset"]  # subjects.model.CONTACT_VARIANTS
 TrackNoise = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10"]  # tuning.noise.NOISE_PRESETS - human
 
 
@@ -86,6 +89,7 @@ def track(
         help="A training run's directory: the testing stage, every trial from a trained policy.",
         show_default=False)] = None,
     walk: Annotated[WalkName, typer.Option(help=WALK_HELP)] = "continuous",
+    contact: Annotated[ContactName, typer.Option(help=CONTACT_HELP)] = "tracking",
     max_cycles: Annotated[int | None, typer.Option("--max-cycles", min=1, max=100_000,
                                                    help="Gait cycles per trial (default 500).",
                                                    show_default=False)] = None,
@@ -117,14 +121,14 @@ def track(
         if cfg.noise == "human":
             raise ValueError("noise 'human' (from --config) has no meaning in a continuous walk")
         tc = TrackingConfig(scenario=scenario, stage="test" if policies is not None else "train",
-                            pace_sequence=parse_paces(pace_sequence), walk=walk)
+                            pace_sequence=parse_paces(pace_sequence), walk=walk, contact=contact)
         if pace_sequence is not None and tc.scenario != "pace":
             raise ValueError("--pace-sequence applies to --scenario pace only")
         if policies is not None and not policies.is_dir():
             raise ValueError(f"--policies {str(policies)!r} is not a directory (a training run of kneetune track)")
         factory = continuous_factory(cfg.backend)
         out_dir = out or Path("runs") / "track" / (
-            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-s{cfg.seed}")
+            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-{tc.contact}-s{cfg.seed}")
 
         def on_trial(s: dict[str, Any]) -> None:
             if not json_out:
@@ -145,7 +149,8 @@ def track(
     m, s = summary["tuning_steps_mean"], summary["tuning_steps_std"]
     print(
         f"{summary['tuner']} tracking ({summary['scenario']}, {summary['stage']}) on {summary['subject']} "
-        f"({summary['backend']}, {tc.walk}): success {100 * summary['success_rate']:.0f} % of {summary['trials']}, "
+        f"({summary['backend']}, {tc.walk}, {tc.contact} contact): "
+        f"success {100 * summary['success_rate']:.0f} % of {summary['trials']}, "
         "tuning steps " + (f"{m:.1f} +- {s:.1f}" if m is not None and s is not None else "-")
         + f"; results in {out_dir}" + (f"; figure {plot}" if plot else "")
     )
@@ -156,6 +161,8 @@ def bench_continuous(
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
     cycles: Annotated[int, typer.Option(min=10, max=100_000,
                                         help="Gait cycles walked at the nominal impedance.")] = 500,
+    contact: Annotated[Literal["tracking", "preset", "all"], typer.Option(
+        help="The subject's tracking contact, the preset's, or both.")] = "all",
     out: Annotated[Path, typer.Option(help="Benchmarks file to update (its other sections are kept).")] = Path(
         "BENCHMARKS.md"),
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
@@ -167,9 +174,10 @@ def bench_continuous(
     with user_errors():
         continuous_factory(backend)
         names = ("tutorial", "adult") if subject == "all" else (subject,)
-        rows = [drift(name, backend, cycles) for name in names]
+        contacts = ("tracking", "preset") if contact == "all" else (contact,)
+        rows = [drift(name, backend, cycles, c) for name in names for c in contacts]
     write_drift_section(out, rows, f"kneetune bench continuous --subject {subject} --backend {backend} "
-                                   f"--cycles {cycles}")
+                                   f"--cycles {cycles} --contact {contact}")
     if json_out:
         print_json({"rows": [r.to_dict() for r in rows]})
         return

@@ -14,6 +14,7 @@ thigh's angle to the vertical of the upright pelvis, positive forward.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -132,7 +133,7 @@ class ContactModel:
     """Foot-ground contact: parameters for each engine's own contact model."""
 
     sphere_radius_m: float = 0.05
-    friction: float = 0.8
+    friction: float = 0.8  #: MuJoCo sliding friction (OpenSim: the ``hc_*_friction`` below)
     #: MuJoCo soft contact (solref time constant and damping ratio, solimp).
     #: MuJoCo finds a contact at the physics step after the foot entered the
     #: ground, 0 to 0.7 mm deep depending on where in the step the touchdown
@@ -159,6 +160,19 @@ class ContactModel:
     hc_dynamic_friction: float = 0.4
     hc_viscous_friction: float = 0.4
     hc_transition_velocity_m_per_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("sphere_radius_m", "friction"):
+            _positive(name, getattr(self, name))
+        tau, ratio = self.mujoco_solref
+        if not (math.isfinite(tau) and math.isfinite(ratio) and tau > 0 and ratio > 0):
+            raise ValueError(f"mujoco_solref = {self.mujoco_solref} must be (time constant > 0 s, damping ratio > 0)")
+
+
+#: contact variants of a subject (:meth:`Subject.with_contact`): ``tracking``, the walker of
+#: the tracking experiment (:attr:`Subject.tracking_contact`); ``preset``, the subject's
+#: ``contact`` (the regulation experiments' walker)
+CONTACT_VARIANTS: tuple[str, ...] = ("tracking", "preset")
 
 
 @dataclass(frozen=True)
@@ -190,6 +204,12 @@ class Subject:
     intact_impedance: Impedance  #: fixed impedance of the intact knee
     impedance_range: ImpedanceRange  #: admissible prosthetic impedance
     contact: ContactModel = field(default_factory=ContactModel)
+    #: the contact of the tracking experiment's walker (docs/tracking.md): the foot contact at
+    #: which the continuous gait at equal impedance of both knees is symmetric, so that the
+    #: prosthetic knee at nominal impedance already walks the intact knee's profile; None: the
+    #: same as ``contact``.  Only the tracking experiment uses it (:meth:`with_contact`); every
+    #: regulation experiment walks on ``contact``.
+    tracking_contact: ContactModel | None = None
     fsm: FsmThresholds = field(default_factory=FsmThresholds)
     knee_range_rad: tuple[float, float] = (0.0, math.radians(140.0))
     control_rate_hz: float = 300.0
@@ -210,6 +230,15 @@ class Subject:
         if not 100.0 <= self.control_rate_hz <= 2000.0:
             raise ValueError(f"control_rate_hz = {self.control_rate_hz} outside [100, 2000]")
         self.impedance_range.validate(self.nominal_impedance)
+
+    def with_contact(self, variant: str) -> Subject:
+        """This subject on its ``tracking`` contact (:attr:`tracking_contact`; itself if it has
+        none) or its ``preset`` contact (itself); ValueError for another variant."""
+        if variant not in CONTACT_VARIANTS:
+            raise ValueError(f"contact {variant!r} is not one of {', '.join(CONTACT_VARIANTS)}")
+        if variant == "preset" or self.tracking_contact is None:
+            return self
+        return dataclasses.replace(self, contact=self.tracking_contact)
 
     @property
     def body_mass_kg(self) -> float:

@@ -21,6 +21,7 @@ import math
 
 from kneetune.impedance import Impedance, ImpedanceRange
 from kneetune.subjects.model import (
+    ContactModel,
     HipServo,
     HipTrajectory,
     InitialState,
@@ -62,6 +63,21 @@ ADULT_RANGE = (
 )
 
 
+#: The tracking experiment's walkers (:attr:`Subject.tracking_contact`, docs/tracking.md, "The walker
+#: limps" and "The tracking walker").  On the presets' contact the continuous gait at equal impedance
+#: of both knees limps on MuJoCo: it settles on one of two mirror-image limit cycles, the prosthetic
+#: knee's STF and STE peaks 4.3 and 6.5 deg (tutorial), 2.6 and 4.8 deg (adult) off the intact
+#: knee's, so the intact profile is out of reach at any impedance near nominal.  Measured there
+#: (continuous walks at nominal, cycles 20-50, ``scripts/tracking_limp.py``): the limp goes at a
+#: lower foot friction: the tutorial's at mu <= 0.45 (0.4: 0.0, 0.0 deg), the adult's at 0.22 with the
+#: contact damping ratio 2 (0.0, 0.0 deg; friction 0.25 alone leaves +0.9, +0.9 deg, damping alone raises
+#: it).  The nominal impedances and ranges stay the presets' (not searched again).  Only MuJoCo's
+#: ``friction`` and ``mujoco_solref`` change, so OpenSim walks its own Hunt-Crossley contact (whose
+#: adult does not limp).
+TUTORIAL_TRACKING_CONTACT = ContactModel(friction=0.4)
+ADULT_TRACKING_CONTACT = ContactModel(friction=0.22, mujoco_solref=(0.002, 2.0))
+
+
 def tutorial() -> Subject:
     """The papers' 5-segment planar walker with 1-kg segments (facts file).
 
@@ -92,6 +108,7 @@ def tutorial() -> Subject:
         nominal_impedance=nominal,
         intact_impedance=nominal,
         impedance_range=ImpedanceRange.relative(nominal, TUTORIAL_RANGE),
+        tracking_contact=TUTORIAL_TRACKING_CONTACT,
         description="OpenSim tutorial walker, 1-kg segments (5 kg), prescribed hips",
     )
 
@@ -142,6 +159,7 @@ def adult(mass_kg: float = 70.0, height_m: float = 1.75) -> Subject:
         nominal_impedance=nominal,
         intact_impedance=nominal,
         impedance_range=ImpedanceRange.relative(nominal, ADULT_RANGE),
+        tracking_contact=ADULT_TRACKING_CONTACT,  # dimensionless: the same for every size
         description=f"anthropometric adult, {mass_kg:g} kg, {height_m:g} m (Winter's fractions)",
     )
 

@@ -46,7 +46,7 @@ from kneetune.report.atomic import write_text_atomic
 from kneetune.report.benchmarks_md import git_commit
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
-from kneetune.subjects import make_subject
+from kneetune.subjects import Subject, make_subject
 from kneetune.tuners import registry
 from kneetune.tuners.policy import POLICY_ARTEFACT
 from kneetune.tuners.registry import BuildContext
@@ -238,10 +238,20 @@ def rms_errors(rec: TrialRecord, which: str, window: int) -> tuple[float, float]
 
 
 # -- the run -----------------------------------------------------------------
+def tracking_subject(cfg: ExperimentConfig, tracking: TrackingConfig) -> Subject:
+    """The run's subject (scaled as the config says) on the tracking config's contact."""
+    return make_subject(cfg.subject, mass_kg=cfg.mass_kg, height_m=cfg.height_m).with_contact(tracking.contact)
+
+
+def contact_dict(tracking: TrackingConfig, subject: Subject) -> dict[str, Any]:
+    """Which contact a run walks on: the variant and the contact model's fields."""
+    return {"variant": tracking.contact, **to_dict(subject.contact)}
+
+
 def build_context(cfg: ExperimentConfig, tracking: TrackingConfig, factory: ContinuousFactory,
                   *, level_intact: Impedance | None = None, pool: list[Impedance] | None = None,
                   policies: list[tuple[int, str]] | None = None) -> TrackingContext:
-    subject = make_subject(cfg.subject, mass_kg=cfg.mass_kg, height_m=cfg.height_m)
+    subject = tracking_subject(cfg, tracking)
     sim = factory(subject, episodic=tracking.walk == "episodic")
     intact = subject.intact_impedance if level_intact is None else level_intact
     problem = build_tracking_problem(cfg, sim, intact)
@@ -354,6 +364,7 @@ def tracking_summary(cfg: ExperimentConfig, tracking: TrackingConfig, sim: Conti
         "stage": tracking.stage,
         "subject": subject,
         "backend": sim.backend,
+        "contact": contact_dict(tracking, sim.subject),
         "trials": n,
         "success_rate": len(ok) / n if n else 0.0,
         "tuning_steps_mean": float(np.mean(ok)) if ok else None,
@@ -385,6 +396,8 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
              "policies_dir": None if policies_dir is None else str(policies_dir)}
     if path.exists():
         old = read_json(path, "tracking run config")
+        if isinstance(old, dict) and isinstance(old.get("tracking"), dict):
+            old["tracking"].setdefault("contact", "preset")  # a run from before the tracking contact
         new = json.loads(json.dumps(json_safe(ident)))
         if not isinstance(old, dict) or any(old.get(k) != new[k] for k in new):
             raise ValueError(f"output directory {str(out)!r} holds results of a different tracking run; "
@@ -393,6 +406,7 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
     doc = {
         **ident,
         "resolved": to_dict(cfg),
+        "contact": contact_dict(tracking, ctx.sim.subject),
         "protocol": protocol_dict(cfg),
         "target_at_nominal": ctx.problem.target.to_dict(),
         "step": {"K_B_theta_e_per_phase": ctx.problem.max_step().tolist()},

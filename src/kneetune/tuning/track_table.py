@@ -146,6 +146,7 @@ def run_track_table(
     *,
     tuners: tuple[str, ...] | None = None,
     scenarios: tuple[str, ...] = tuple(Scenario),
+    contact: str = "tracking",
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
     on_progress: Callable[[int, int], None] | None = None,
     total: int | None = None,
@@ -153,7 +154,8 @@ def run_track_table(
     """Run (or resume) every row and write ``<table>.md``, ``.json``, the Fig. 5 PNG and one Fig. 4 PNG per row.
 
     ``on_progress(finished, total)`` counts finished trials against ``total`` (an estimate:
-    the testing rows' size depends on the training rows' successes)."""
+    the testing rows' size depends on the training rows' successes).  ``contact``: the walker's
+    (:attr:`~kneetune.tuning.tracking.TrackingConfig.contact`; the subject's tracking contact)."""
     from kneetune.sim.continuous import make_continuous_simulator
 
     if table not in TRACK_TABLES:
@@ -178,7 +180,7 @@ def run_track_table(
         cfg = dataclasses.replace(base, tuner=tuner)
         for scenario in scenarios:
             train_dir = out / f"{tuner}-{scenario}-train"
-            tc = TrackingConfig(scenario=scenario, stage=Stage.TRAIN.value, walk=walk)
+            tc = TrackingConfig(scenario=scenario, stage=Stage.TRAIN.value, walk=walk, contact=contact)
             summary = run_tracking(cfg, tc, train_dir, factory,
                                    on_trial=tag_trials(counted, f"{tuner} {scenario} train"))
             rows.append(row_result(tuner, scenario, "train", summary, train_dir))
@@ -196,13 +198,14 @@ def run_track_table(
     subject = base.subject if base.mass_kg is None and base.height_m is None else (
         f"{base.subject} {base.mass_kg} kg {base.height_m} m")
     doc = {
-        "table": table, "walk": walk, "subject": subject, "backend": base.backend, "trials": base.trials,
+        "table": table, "walk": walk, "contact": contact, "subject": subject, "backend": base.backend,
+        "trials": base.trials,
         "seed": base.seed, "rows": rows, "markdown": str(out / f"{table}.md"), "figure": str(out / f"{table}.png"),
         "fig4": figures,
     }
     write_text_atomic(out / f"{table}.md", markdown(doc))
     plot_rms([r for r in rows if not r.get("skipped")], out / f"{table}.png",
-             f"{table}: RMS tracking errors, {subject}, {base.backend} ({walk})")
+             f"{table}: RMS tracking errors, {subject}, {base.backend} ({walk}, {contact} contact)")
     write_text_atomic(out / f"{table}.json", json.dumps(json_safe(doc), indent=1))
     return doc
 
@@ -216,7 +219,8 @@ def _figure(run_dir: Path, summary: dict[str, Any], path: Path) -> Path:
 def markdown(doc: dict[str, Any]) -> str:
     """The table as Markdown, the paper's figures beside ours."""
     lines = [
-        f"### {doc['table']}: {doc['subject']}, {doc['backend']}, {doc['walk']} walking, {doc['trials']} trials "
+        f"### {doc['table']}: {doc['subject']}, {doc['backend']}, {doc['walk']} walking on the "
+        f"{doc.get('contact', 'preset')} contact, {doc['trials']} trials "
         f"per row (testing: per trained policy), seed {doc['seed']}",
         "",
         "| tuner | scenario | stage | success [95 % CI] | paper | tuning steps, mean +- sd [95 % CI] | paper | "

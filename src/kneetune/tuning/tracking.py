@@ -63,6 +63,7 @@ from kneetune.features import GaitCycle, KneeFeatures
 from kneetune.impedance import Impedance
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
+from kneetune.subjects.model import CONTACT_VARIANTS
 from kneetune.tuning.initial import InitialConfig, InitialDraw, InitialRule, acceptable
 from kneetune.tuning.problem import TuningProblem
 from kneetune.tuning.targets import Target
@@ -120,7 +121,15 @@ class TrackingConfig:
     update restarts from the nominal heel strike (the paper's per-cycle OpenSim simulations
     from set initial conditions; docs/tracking.md compares the two)."""
 
+    contact: str = "tracking"
+    """The walker's foot contact (:meth:`~kneetune.subjects.model.Subject.with_contact`):
+    ``tracking``, the subject's tracking contact, on which the continuous gait at equal
+    impedance is symmetric (docs/tracking.md, "The tracking walker"); ``preset``, the contact
+    of the regulation experiments, on which the continuous gait limps."""
+
     def __post_init__(self) -> None:
+        if self.contact not in CONTACT_VARIANTS:
+            raise ValueError(f"tracking contact {self.contact!r} is not one of {', '.join(CONTACT_VARIANTS)}")
         if self.walk not in WALKS:
             raise ValueError(f"tracking walk {self.walk!r} is not one of {', '.join(WALKS)}")
         if self.scenario not in tuple(Scenario):
