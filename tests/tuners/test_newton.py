@@ -76,6 +76,48 @@ def test_the_level_model_recovers_the_jacobian() -> None:
     assert np.max(np.abs(g - jac)) < 0.02 * np.max(np.abs(jac))
 
 
+def _run_switching(tuner: NewtonTuner, jac: np.ndarray, levels: list[np.ndarray], segment: int,
+                   seed: int) -> list[bool]:
+    """Closed loop on x = x0_j + J s whose level x0_j switches every ``segment`` cycles (a terrain
+    switch of the tracking problem); whether every phase is inside its tolerance, per cycle."""
+    rng = np.random.default_rng(seed)
+    s = np.zeros(12)
+    inside: list[bool] = []
+
+    def measure(k: int) -> np.ndarray:
+        x = (levels[k // segment].reshape(8) + jac @ s).reshape(4, 2)
+        inside.append(bool(np.all(np.abs(x) <= TOL)))
+        return x
+    obs = measure(0)
+    for k in range(1, segment * len(levels)):
+        u = np.clip(tuner.act(obs, rng), -1, 1)
+        s = s + u.reshape(12)
+        nxt = measure(k)
+        tuner.observe(obs, u, np.zeros(4), nxt)
+        obs = nxt
+    return inside
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_level_jump_keeps_the_jacobian_and_the_new_level_is_tracked_within_its_segment(seed: int) -> None:
+    jac = _jacobian(seed)
+    levels = [_x0(seed + 10 * j) for j in range(4)]  # a new level every 20 cycles, up to 3 tolerances off
+    errors = {}
+    for gate in (0.0, 4.0):
+        tuner = NewtonTuner(NewtonConfig(level_jump_gate=gate), TOL)
+        inside = _run_switching(tuner, jac, levels, 20, seed)
+        g = tuner.model.jacobian() * TOL.reshape(8, 1)
+        errors[gate] = np.max(np.abs(g - jac)) / np.max(np.abs(jac))
+        if gate:
+            assert tuner.model.jumps >= 3 and tuner.stats()["level_jumps"] == tuner.model.jumps
+            for j in (1, 2, 3):  # after each switch: inside for good before the segment ends
+                assert all(inside[20 * j + 17:20 * j + 20]), f"segment {j}: {inside[20 * j:20 * j + 20]}"
+        else:
+            assert "level_jumps" not in tuner.stats()
+    assert errors[4.0] < 0.05  # the Jacobian is carried across the switches
+    assert errors[0.0] > 0.5  # without it the forgetting RLS spreads the jumps over the slopes
+
+
 def test_the_causal_structure_has_no_coefficients_for_later_phases() -> None:
     tuner = NewtonTuner(NewtonConfig(), TOL)
     _run(tuner, _jacobian(1), _x0(1), 20, 1)
@@ -160,7 +202,13 @@ def test_prior_documents_are_checked() -> None:
 
 
 @pytest.mark.parametrize(("field", "value"), [("gain", 0.0), ("forgetting", 1.5), ("structure", "full"),
-                                              ("model", "arx"), ("identify_cycles", -1), ("noise_sd", 0.0)])
+                                              ("model", "arx"), ("identify_cycles", -1), ("noise_sd", 0.0),
+                                              ("level_jump_gate", 0.5)])
 def test_bad_settings_name_the_value_and_the_range(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         NewtonConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_the_level_jump_needs_the_level_model() -> None:
+    with pytest.raises(ValueError, match="level_jump_gate applies to model = 'level' only"):
+        NewtonConfig(model="difference", level_jump_gate=4.0)

@@ -56,6 +56,16 @@ measurement.  Noise-free, the estimate is the measurement.
 success test's view) there is no dither, and no step unless some component of
 the estimate is beyond ``hold_deadband`` of its tolerance.
 
+**Level jumps** (``level_jump_gate`` > 0, level model; off by default).  When
+the target moves in steps (the tracking problem's terrain switches,
+docs/tracking.md) the state's level jumps while its response to the
+parameters stays: an innovation beyond ``level_jump_gate`` standard
+deviations in a phase's rows is taken as a jump of that phase's level: its
+intercept is set to the measurement (its prior variance restored) and its
+slopes, the Jacobian, are kept, instead of letting the forgetting RLS spread
+the jump over the slopes and re-learn the level over ``1 / (1 - lambda)``
+updates.
+
 **Prior.**  ``prior_file``: a JSON written by ``kneetune pretrain --tuner
 newton --population N`` (:mod:`kneetune.tuning.prior`): per group the
 population's mean ``Theta`` and coefficient covariance, and the population's
@@ -153,6 +163,10 @@ class NewtonConfig:
     """Predicted standard deviations added to the predicted state in the safety test."""
     shorten_max: int = 6
     """Halvings of a step whose predicted state leaves the safety box."""
+    level_jump_gate: float = 0.0
+    """Level model: an innovation beyond this many standard deviations in a phase's rows is a jump
+    of that phase's level (a new target): its intercept is re-identified, its slopes kept
+    (module docstring); 0: off."""
     prior_file: str | None = None
     """A population prior (``kneetune pretrain --tuner newton``); None: the uninformed model."""
     prior_dither: float = 0.05
@@ -182,6 +196,11 @@ class NewtonConfig:
         _check_range("safety_fraction", self.safety_fraction, 0.05, 1.0)
         _check_range("safety_sigmas", self.safety_sigmas, 0.0, 10.0)
         _check_range("gate", self.gate, 0.5, 100.0)
+        if not (math.isfinite(self.level_jump_gate) and (self.level_jump_gate == 0 or
+                                                         1.0 <= self.level_jump_gate <= 100.0)):
+            raise ValueError(f"newton level_jump_gate = {self.level_jump_gate} must be 0 (off) or in [1, 100]")
+        if self.level_jump_gate and self.model != "level":
+            raise ValueError("newton level_jump_gate applies to model = 'level' only")
         for name in ("prior_sd", "noise_sd", "noise_sd_floor", "intercept_sd"):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0 < v <= 1000):
@@ -223,7 +242,7 @@ class ResponseModel:
 
     def __init__(self, structure: str, prior_sd: float, noise_sd: float, forgetting: float,
                  noise_memory: float, noise_sd_floor: float, *, intercept: bool = False,
-                 intercept_sd: float = 10.0) -> None:
+                 intercept_sd: float = 10.0, jump_gate: float = 0.0) -> None:
         self.structure = Structure(structure)
         self.params = group_params(structure)
         self.intercept = intercept
@@ -248,6 +267,8 @@ class ResponseModel:
         self.p_cap = [float(np.trace(p)) for p in self.p]
         self.p0_diag = [np.diag(p).copy() for p in self.p]
         self.updates = 0
+        self.jump_gate = jump_gate if intercept else 0.0
+        self.jumps = 0  #: level jumps detected (``jump_gate``)
 
     # -- prediction ----------------------------------------------------------
     def _slope(self, m: int) -> tuple[Array, Array]:
@@ -325,6 +346,9 @@ class ResponseModel:
             upu = float(ug @ pu)
             k = pu / (lam + upu)
             e = target[2 * m:2 * m + 2] - self.theta[m] @ ug
+            if self.jump_gate and np.any(e * e > self.jump_gate**2 * self.sigma2[2 * m:2 * m + 2] * (1.0 + upu)):
+                self._level_jump(m, e)
+                continue
             self.theta[m] += e[:, None] * k[None, :]
             # normalised innovation variance (per row), floored
             s2 = mem * self.sigma2[2 * m:2 * m + 2] + (1.0 - mem) * (e * e / (1.0 + upu))
@@ -336,6 +360,17 @@ class ResponseModel:
             self.p[m] = p
         self.updates += 1
         self._cache.clear()
+
+    def _level_jump(self, m: int, e: Array) -> None:
+        """Group ``m``'s level jumped by ``e``: move its intercept there, restore the intercept's
+        prior variance (uncorrelated with the slopes), keep the slopes and their covariance."""
+        self.theta[m][:, 0] += e
+        p = self.p[m].copy()
+        p[0, :] = 0.0
+        p[:, 0] = 0.0
+        p[0, 0] = self.p0_diag[m][0]
+        self.p[m] = p
+        self.jumps += 1
 
     # -- artefact ------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -440,7 +475,8 @@ class NewtonTuner:
         self.safety_z = 1.0 / self.tol  # the safety box |x| <= 1 in tolerance units
         self.level = c.model == "level"
         self.model = ResponseModel(c.structure, c.prior_sd, c.noise_sd, c.forgetting, c.noise_memory,
-                                   c.noise_sd_floor, intercept=self.level, intercept_sd=c.intercept_sd)
+                                   c.noise_sd_floor, intercept=self.level, intercept_sd=c.intercept_sd,
+                                   jump_gate=c.level_jump_gate)
         self.s = np.zeros(N_U)  #: level model: impedance offset from the initial one [maximum steps]
         #: the admissible range as offsets from the initial impedance (the environment clips there), if known
         lo, hi = offset_bounds if offset_bounds is not None else (np.full(N_U, -np.inf), np.full(N_U, np.inf))
@@ -517,6 +553,7 @@ class NewtonTuner:
             "filter_restarts": self.filter_restarts,
             "noise_sd_tol": [float(v) for v in np.sqrt(self.model.sigma2)],
             "prior": self.has_prior,
+            **({"level_jumps": self.model.jumps} if self.config.level_jump_gate else {}),
         }
 
     # -- internals -----------------------------------------------------------
