@@ -27,6 +27,7 @@ TRACK_KEYS = {
         (["track", "--tuner", "nope"], "tuner 'nope'"),
         (["track", "--walk", "hop"], "--walk 'hop'"),
         (["track", "--contact", "sticky"], "--contact 'sticky'"),
+        (["track", "--pool-max-jitter", "200"], "--pool-max-jitter"),
         (["bench", "continuous", "--contact", "ice"], "--contact 'ice'"),
         (["track", "--noise", "human"], "--noise 'human'"),
         (["track", "--trials", "0"], "--trials 0"),

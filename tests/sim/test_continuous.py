@@ -174,3 +174,25 @@ def test_a_tracking_run_on_the_preset_contact_walks_the_presets_walker_and_by_de
         # the walker the tracking experiment used before it had a contact of its own
         assert build_context(cfg, TrackingConfig(contact="preset"), factory).sim.subject == s
         assert build_context(cfg, TrackingConfig(), factory).sim.subject == s.with_contact("tracking") != s
+
+
+def test_the_terrain_pool_can_keep_only_members_whose_intact_profile_repeats(mujoco: None) -> None:
+    from kneetune.tuning.tracking import TrackingConfig, draw_pool
+
+    s = make_subject("adult").with_contact("tracking")  # some intact impedances walk an irregular gait here
+    sim = make_continuous_simulator("mujoco", s)
+    tol = 0.0263
+
+    def jitter(intact: Impedance) -> float:  # restarted with it (after a fall)
+        sim.set_intact(intact)
+        sim.restart()
+        peaks = [sim.walk(s.nominal_impedance).cycles[0].intact.peaks_rad() for _ in range(20)][10:]
+        return float(np.max(np.std(np.array(peaks), axis=0, ddof=1))) / tol
+
+    def pool(max_jitter: float) -> list[Impedance]:
+        rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(100,)))  # the training pool of seed 0
+        return draw_pool(sim, TrackingConfig(scenario="terrain", pool_max_jitter=max_jitter), s.intact_impedance, rng)
+
+    assert max(jitter(m) for m in pool(0.0)) > 2.0  # members that walk but do not repeat
+    kept = pool(0.5)
+    assert len(kept) == 5 and max(jitter(m) for m in kept) <= 0.5

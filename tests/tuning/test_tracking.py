@@ -67,6 +67,8 @@ def test_the_tracking_contact_is_the_default_and_validated() -> None:
     assert TrackingConfig().contact == "tracking" and TrackingConfig(contact="preset").contact == "preset"
     with pytest.raises(ValueError, match="tracking contact 'sticky' is not one of tracking, preset"):
         TrackingConfig(contact="sticky")
+    with pytest.raises(ValueError, match="pool_max_jitter = -1"):
+        TrackingConfig(pool_max_jitter=-1)
 
 
 def test_tracking_config_picks_the_stage_sequence_and_validates() -> None:

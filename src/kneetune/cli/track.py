@@ -90,6 +90,9 @@ def track(
         show_default=False)] = None,
     walk: Annotated[WalkName, typer.Option(help=WALK_HELP)] = "continuous",
     contact: Annotated[ContactName, typer.Option(help=CONTACT_HELP)] = "tracking",
+    pool_max_jitter: Annotated[float, typer.Option(
+        "--pool-max-jitter", min=0.0, max=100.0,
+        help="Terrain pool: keep members whose intact peaks repeat within this many tolerances (sd; 0: off).")] = 0.0,
     max_cycles: Annotated[int | None, typer.Option("--max-cycles", min=1, max=100_000,
                                                    help="Gait cycles per trial (default 500).",
                                                    show_default=False)] = None,
@@ -121,7 +124,8 @@ def track(
         if cfg.noise == "human":
             raise ValueError("noise 'human' (from --config) has no meaning in a continuous walk")
         tc = TrackingConfig(scenario=scenario, stage="test" if policies is not None else "train",
-                            pace_sequence=parse_paces(pace_sequence), walk=walk, contact=contact)
+                            pace_sequence=parse_paces(pace_sequence), walk=walk, contact=contact,
+                            pool_max_jitter=pool_max_jitter)
         if pace_sequence is not None and tc.scenario != "pace":
             raise ValueError("--pace-sequence applies to --scenario pace only")
         if policies is not None and not policies.is_dir():

@@ -259,7 +259,7 @@ def build_context(cfg: ExperimentConfig, tracking: TrackingConfig, factory: Cont
         pool = []
         if tracking.scenario == Scenario.TERRAIN:
             rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(100 + STAGE_KEYS[tracking.stage],)))
-            pool = draw_pool(sim, tracking, intact, rng)
+            pool = draw_pool(sim, tracking, intact, rng, tolerance_peak_rad=cfg.bounds.tolerance_peak_rad)
     return TrackingContext(cfg, tracking, sim, problem, intact, list(pool), list(policies or []))
 
 
@@ -398,6 +398,7 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
         old = read_json(path, "tracking run config")
         if isinstance(old, dict) and isinstance(old.get("tracking"), dict):
             old["tracking"].setdefault("contact", "preset")  # a run from before the tracking contact
+            old["tracking"].setdefault("pool_max_jitter", 0.0)  # ... or before the pool's jitter check
         new = json.loads(json.dumps(json_safe(ident)))
         if not isinstance(old, dict) or any(old.get(k) != new[k] for k in new):
             raise ValueError(f"output directory {str(out)!r} holds results of a different tracking run; "

@@ -114,6 +114,11 @@ class TrackingConfig:
     pool_check_cycles: int = 20
     """A pool member must walk this many continuous cycles with the prosthetic at its
     nominal impedance (and with the level intact impedance before it) without falling."""
+    pool_max_jitter: float = 0.0
+    """Terrain pool: keep a member only if, over its check cycles, the intact knee's peak
+    features vary from cycle to cycle (sd) by at most this many peak tolerances (a profile that
+    can be tracked repeats); 0: off, every member that walks (docs/tracking.md: on the adult's
+    tracking walker some members walk an irregular gait)."""
     policies: int = 10
     """Test stage: trained policies used (the paper: 10 of the successful training trials)."""
     walk: str = "continuous"
@@ -150,6 +155,9 @@ class TrackingConfig:
                     raise ValueError(f"pace {p!r} % is outside [50, 150] %")
         if not (math.isfinite(self.pace_exponent) and 0 <= self.pace_exponent <= 1):
             raise ValueError(f"tracking pace_exponent = {self.pace_exponent} must be in [0, 1]")
+        if not (math.isfinite(self.pool_max_jitter) and 0 <= self.pool_max_jitter <= 100):
+            raise ValueError(f"tracking pool_max_jitter = {self.pool_max_jitter} must be in [0, 100] tolerances "
+                             "(0: off)")
         if not (math.isfinite(self.intact_spread) and 0 < self.intact_spread <= 0.5):
             raise ValueError(f"tracking intact_spread = {self.intact_spread} must be in (0, 0.5]")
         for pct in self.paces():
@@ -313,9 +321,12 @@ def level_features(sim: ContinuousSimulator, impedance: Impedance, intact: Imped
 
 
 def walks_continuously(sim: ContinuousSimulator, impedance: Impedance, intact: Impedance, cycles: int,
-                       *, before: Impedance | None = None, pace: GaitVariation = NOMINAL_GAIT) -> bool:
+                       *, before: Impedance | None = None, pace: GaitVariation = NOMINAL_GAIT,
+                       max_jitter_rad: float = 0.0) -> bool:
     """Whether the walker walks ``cycles`` cycles at ``impedance`` with the intact knee at ``intact``
-    (switched at the first heel strike after one cycle with ``before``, if given) without falling."""
+    (switched at the first heel strike after one cycle with ``before``, if given) without falling,
+    and, if ``max_jitter_rad`` > 0, with the intact knee's peaks over the second half of the
+    cycles varying (sd per phase) by at most that much."""
     sim.set_intact(before if before is not None else intact)
     sim.set_pace(pace)
     sim.restart()
@@ -323,18 +334,30 @@ def walks_continuously(sim: ContinuousSimulator, impedance: Impedance, intact: I
         if sim.walk(impedance).fell:
             return False
         sim.set_intact(intact)
-    for _ in range(cycles):
-        if sim.walk(impedance).fell:
+    peaks: list[Array] = []
+    for k in range(cycles):
+        res = sim.walk(impedance)
+        if res.fell:
             return False
+        if max_jitter_rad > 0 and 2 * k >= cycles:
+            c = res.cycles[0] if res.cycles else None
+            if c is None or c.intact is None:
+                return False
+            peaks.append(c.intact.peaks_rad())
+    if max_jitter_rad > 0 and len(peaks) > 1:
+        return bool(np.all(np.std(np.array(peaks), axis=0, ddof=1) <= max_jitter_rad))
     return True
 
 
 def draw_pool(sim: ContinuousSimulator, config: TrackingConfig, level_intact: Impedance,
-              rng: np.random.Generator, max_attempts: int = 200) -> list[Impedance]:
+              rng: np.random.Generator, max_attempts: int = 200,
+              tolerance_peak_rad: float = 0.0263) -> list[Impedance]:
     """The terrain pool: ``config.terrain_pool`` intact impedances, each the level intact
     impedance x (1 + U(-spread, spread)) per parameter, kept when the walker walks
     ``pool_check_cycles`` continuous cycles with it (switched to from the level intact knee)
-    with the prosthetic at its nominal impedance."""
+    with the prosthetic at its nominal impedance (and, with ``config.pool_max_jitter``, whose
+    intact peaks repeat within that many ``tolerance_peak_rad`` both when switched to and when
+    the walker restarts with it, after a fall: the adult's tracking walker is bistable there)."""
     centre = level_intact.to_array()
     low = np.minimum(centre * (1 - config.intact_spread), centre * (1 + config.intact_spread))
     high = np.maximum(centre * (1 - config.intact_spread), centre * (1 + config.intact_spread))
@@ -342,7 +365,11 @@ def draw_pool(sim: ContinuousSimulator, config: TrackingConfig, level_intact: Im
     out: list[Impedance] = []
     for _ in range(max_attempts):
         cand = Impedance.from_array(rng.uniform(low, high))
-        if walks_continuously(sim, nominal, cand, config.pool_check_cycles, before=level_intact):
+        jitter = config.pool_max_jitter * tolerance_peak_rad
+        if walks_continuously(sim, nominal, cand, config.pool_check_cycles, before=level_intact,
+                              max_jitter_rad=jitter) and (
+                jitter == 0 or walks_continuously(sim, nominal, cand, config.pool_check_cycles,
+                                                  max_jitter_rad=jitter)):
             out.append(cand)
             if len(out) == config.terrain_pool:
                 return out
