@@ -196,3 +196,18 @@ def test_the_terrain_pool_can_keep_only_members_whose_intact_profile_repeats(muj
     assert max(jitter(m) for m in pool(0.0)) > 2.0  # members that walk but do not repeat
     kept = pool(0.5)
     assert len(kept) == 5 and max(jitter(m) for m in kept) <= 0.5
+
+
+def test_reproduce_dhdp_table3_walks_the_tracking_walker(mujoco: None, tmp_path) -> None:
+    import json
+    from dataclasses import replace
+
+    from kneetune.tuning.config import ExperimentConfig
+    from kneetune.tuning.track_table import run_track_table
+
+    base = ExperimentConfig(trials=1, seed=0)
+    base = replace(base, protocol=replace(base.protocol, max_cycles=12))
+    doc = run_track_table("dhdp-table3", base, tmp_path, tuners=("oracle",), scenarios=("level",))
+    assert doc["contact"] == "tracking" and "on the tracking contact" in (tmp_path / "dhdp-table3.md").read_text()
+    conf = json.loads((tmp_path / "oracle-level-train" / "config.json").read_text())
+    assert conf["tracking"]["contact"] == "tracking" and conf["contact"]["friction"] == 0.4
