@@ -115,7 +115,9 @@ def track(
     from kneetune.tuning.tracking import TrackingConfig
 
     output_file(plot, "--plot")
-    output_dir(out, "--out", files=("config.json", "summary.json"))
+    output_dir(out, "--out", files=("config.json", "scenario.json", "initial.json", "summary.json"))
+    if out is not None and (out / "trials").exists():
+        output_dir(out / "trials", "--out")
     with user_errors():
         cfg = load_config(config) if config else ExperimentConfig()
         cfg = with_overrides(cfg, tuner=tuner, subject=subject, mass_kg=mass_kg, height_m=height_m,

@@ -42,7 +42,7 @@ import kneetune
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
 from kneetune.interfaces import Simulator
-from kneetune.report.atomic import write_text_atomic
+from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.benchmarks_md import git_commit
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
@@ -301,6 +301,7 @@ def run_tracking(
     (the ``kneetune track --json`` object)."""
     if (policies_dir is not None) != (tracking.stage == Stage.TEST):
         raise ValueError("the testing stage needs the training run's policies (--policies DIR), and only it")
+    check_tracking_dir(out_dir)
     spec = registry.get(cfg.tuner)
     if not spec.reference:  # validates the tuner's config before any simulation
         spec.build(cfg.settings(), BuildContext(_dummy_problem(cfg), np.random.default_rng(0)))
@@ -336,6 +337,18 @@ def run_tracking(
     summary["run_dir"] = str(out_dir)
     write_text_atomic(Path(out_dir) / "summary.json", json.dumps(json_safe(summary), indent=1))
     return summary
+
+
+TRACKING_RUN_FILES = ("config.json", "scenario.json", "initial.json", "summary.json")
+
+
+def check_tracking_dir(out_dir: str | Path, what: str = "output directory") -> None:
+    """Before any work: ``out_dir`` (absent or a writable directory) can receive a tracking run's
+    files, and its ``trials`` is absent or a writable directory; nothing is written."""
+    out = Path(out_dir)
+    check_output_dir(out, what, files=TRACKING_RUN_FILES)
+    if (out / "trials").exists() or (out / "trials").is_symlink():
+        check_output_dir(out / "trials", what)
 
 
 PER_TRIAL_KEYS = (
