@@ -48,10 +48,28 @@ def test_walks_sixty_cycles_at_nominal_without_falling(mujoco: None, name: str) 
     assert np.all(peaks.std(axis=0) < 1.5)  # cycle-to-cycle jitter well below the 1.5 deg tolerance x 1
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", ["tutorial", "adult"])
-def test_walks_five_hundred_cycles_at_nominal_without_falling(mujoco: None, name: str) -> None:
-    s = make_subject(name)
+def test_on_the_tracking_contact_the_two_knees_walk_alike_and_on_the_preset_contact_they_limp(
+        mujoco: None, name: str) -> None:
+    tolerance_deg = np.degrees(0.0263)  # Table II's peak tolerance
+    asym = {}
+    for contact in ("tracking", "preset"):
+        s = make_subject(name).with_contact(contact)
+        sim = make_continuous_simulator("mujoco", s)
+        res = [sim.walk(s.nominal_impedance) for _ in range(40)]
+        assert sim.falls == 0
+        cycles = [r.cycles[0] for r in res[10:]]
+        diff = _features(cycles, "prosthetic")[:, :4] - _features(cycles, "intact")[:, :4]
+        asym[contact] = np.abs(np.degrees(diff.mean(axis=0)))
+    assert np.all(asym["tracking"] < 0.2 * tolerance_deg)  # symmetric: eq. (8)'s error ~0 at nominal
+    assert asym["preset"][:2].max() > tolerance_deg  # the limp of docs/tracking.md (STF/STE)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("contact", ["tracking", "preset"])
+@pytest.mark.parametrize("name", ["tutorial", "adult"])
+def test_walks_five_hundred_cycles_at_nominal_without_falling(mujoco: None, name: str, contact: str) -> None:
+    s = make_subject(name).with_contact(contact)
     sim = make_continuous_simulator("mujoco", s)
     for _ in range(500):
         assert not sim.walk(s.nominal_impedance).fell
@@ -139,3 +157,57 @@ def test_walking_at_another_pace_changes_the_cycle_as_the_hips_do(mujoco: None) 
     assert sim.falls == 0
     # the cycle follows the hip period (x 1.12^-0.5 = 0.945) within a few ms once settled
     assert faster[-1] == pytest.approx(np.mean(base) * 1.12**-0.5, abs=0.01)
+
+
+def test_a_tracking_run_on_the_preset_contact_walks_the_presets_walker_and_by_default_the_tracking_one(
+        mujoco: None) -> None:
+    from functools import partial
+
+    from kneetune.tuning.config import ExperimentConfig, with_overrides
+    from kneetune.tuning.track_run import build_context
+    from kneetune.tuning.tracking import TrackingConfig
+
+    factory = partial(make_continuous_simulator, "mujoco")
+    for name in ("tutorial", "adult"):
+        cfg = with_overrides(ExperimentConfig(), subject=name)
+        s = make_subject(name)
+        # the walker the tracking experiment used before it had a contact of its own
+        assert build_context(cfg, TrackingConfig(contact="preset"), factory).sim.subject == s
+        assert build_context(cfg, TrackingConfig(), factory).sim.subject == s.with_contact("tracking") != s
+
+
+def test_the_terrain_pool_can_keep_only_members_whose_intact_profile_repeats(mujoco: None) -> None:
+    from kneetune.tuning.tracking import TrackingConfig, draw_pool
+
+    s = make_subject("adult").with_contact("tracking")  # some intact impedances walk an irregular gait here
+    sim = make_continuous_simulator("mujoco", s)
+    tol = 0.0263
+
+    def jitter(intact: Impedance) -> float:  # restarted with it (after a fall)
+        sim.set_intact(intact)
+        sim.restart()
+        peaks = [sim.walk(s.nominal_impedance).cycles[0].intact.peaks_rad() for _ in range(20)][10:]
+        return float(np.max(np.std(np.array(peaks), axis=0, ddof=1))) / tol
+
+    def pool(max_jitter: float) -> list[Impedance]:
+        rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(100,)))  # the training pool of seed 0
+        return draw_pool(sim, TrackingConfig(scenario="terrain", pool_max_jitter=max_jitter), s.intact_impedance, rng)
+
+    assert max(jitter(m) for m in pool(0.0)) > 2.0  # members that walk but do not repeat
+    kept = pool(0.5)
+    assert len(kept) == 5 and max(jitter(m) for m in kept) <= 0.5
+
+
+def test_reproduce_dhdp_table3_walks_the_tracking_walker(mujoco: None, tmp_path) -> None:
+    import json
+    from dataclasses import replace
+
+    from kneetune.tuning.config import ExperimentConfig
+    from kneetune.tuning.track_table import run_track_table
+
+    base = ExperimentConfig(trials=1, seed=0)
+    base = replace(base, protocol=replace(base.protocol, max_cycles=12))
+    doc = run_track_table("dhdp-table3", base, tmp_path, tuners=("oracle",), scenarios=("level",))
+    assert doc["contact"] == "tracking" and "on the tracking contact" in (tmp_path / "dhdp-table3.md").read_text()
+    conf = json.loads((tmp_path / "oracle-level-train" / "config.json").read_text())
+    assert conf["tracking"]["contact"] == "tracking" and conf["contact"]["friction"] == 0.4

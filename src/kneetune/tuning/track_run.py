@@ -42,11 +42,11 @@ import kneetune
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
 from kneetune.interfaces import Simulator
-from kneetune.report.atomic import write_text_atomic
+from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.benchmarks_md import git_commit
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
-from kneetune.subjects import make_subject
+from kneetune.subjects import Subject, make_subject
 from kneetune.tuners import registry
 from kneetune.tuners.policy import POLICY_ARTEFACT
 from kneetune.tuners.registry import BuildContext
@@ -238,10 +238,20 @@ def rms_errors(rec: TrialRecord, which: str, window: int) -> tuple[float, float]
 
 
 # -- the run -----------------------------------------------------------------
+def tracking_subject(cfg: ExperimentConfig, tracking: TrackingConfig) -> Subject:
+    """The run's subject (scaled as the config says) on the tracking config's contact."""
+    return make_subject(cfg.subject, mass_kg=cfg.mass_kg, height_m=cfg.height_m).with_contact(tracking.contact)
+
+
+def contact_dict(tracking: TrackingConfig, subject: Subject) -> dict[str, Any]:
+    """Which contact a run walks on: the variant and the contact model's fields."""
+    return {"variant": tracking.contact, **to_dict(subject.contact)}
+
+
 def build_context(cfg: ExperimentConfig, tracking: TrackingConfig, factory: ContinuousFactory,
                   *, level_intact: Impedance | None = None, pool: list[Impedance] | None = None,
                   policies: list[tuple[int, str]] | None = None) -> TrackingContext:
-    subject = make_subject(cfg.subject, mass_kg=cfg.mass_kg, height_m=cfg.height_m)
+    subject = tracking_subject(cfg, tracking)
     sim = factory(subject, episodic=tracking.walk == "episodic")
     intact = subject.intact_impedance if level_intact is None else level_intact
     problem = build_tracking_problem(cfg, sim, intact)
@@ -249,7 +259,7 @@ def build_context(cfg: ExperimentConfig, tracking: TrackingConfig, factory: Cont
         pool = []
         if tracking.scenario == Scenario.TERRAIN:
             rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(100 + STAGE_KEYS[tracking.stage],)))
-            pool = draw_pool(sim, tracking, intact, rng)
+            pool = draw_pool(sim, tracking, intact, rng, tolerance_peak_rad=cfg.bounds.tolerance_peak_rad)
     return TrackingContext(cfg, tracking, sim, problem, intact, list(pool), list(policies or []))
 
 
@@ -291,6 +301,7 @@ def run_tracking(
     (the ``kneetune track --json`` object)."""
     if (policies_dir is not None) != (tracking.stage == Stage.TEST):
         raise ValueError("the testing stage needs the training run's policies (--policies DIR), and only it")
+    check_tracking_dir(out_dir)
     spec = registry.get(cfg.tuner)
     if not spec.reference:  # validates the tuner's config before any simulation
         spec.build(cfg.settings(), BuildContext(_dummy_problem(cfg), np.random.default_rng(0)))
@@ -328,6 +339,18 @@ def run_tracking(
     return summary
 
 
+TRACKING_RUN_FILES = ("config.json", "scenario.json", "initial.json", "summary.json")
+
+
+def check_tracking_dir(out_dir: str | Path, what: str = "output directory") -> None:
+    """Before any work: ``out_dir`` (absent or a writable directory) can receive a tracking run's
+    files, and its ``trials`` is absent or a writable directory; nothing is written."""
+    out = Path(out_dir)
+    check_output_dir(out, what, files=TRACKING_RUN_FILES)
+    if (out / "trials").exists() or (out / "trials").is_symlink():
+        check_output_dir(out / "trials", what)
+
+
 PER_TRIAL_KEYS = (
     "trial", "seed", "policy_from_trial", "success", "tuning_steps", "tuning_cycles", "resets", "walker_falls",
     "rms_peak_error_rad_initial", "rms_peak_error_rad_final", "rms_duration_error_pct_initial",
@@ -354,6 +377,7 @@ def tracking_summary(cfg: ExperimentConfig, tracking: TrackingConfig, sim: Conti
         "stage": tracking.stage,
         "subject": subject,
         "backend": sim.backend,
+        "contact": contact_dict(tracking, sim.subject),
         "trials": n,
         "success_rate": len(ok) / n if n else 0.0,
         "tuning_steps_mean": float(np.mean(ok)) if ok else None,
@@ -385,6 +409,9 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
              "policies_dir": None if policies_dir is None else str(policies_dir)}
     if path.exists():
         old = read_json(path, "tracking run config")
+        if isinstance(old, dict) and isinstance(old.get("tracking"), dict):
+            old["tracking"].setdefault("contact", "preset")  # a run from before the tracking contact
+            old["tracking"].setdefault("pool_max_jitter", 0.0)  # ... or before the pool's jitter check
         new = json.loads(json.dumps(json_safe(ident)))
         if not isinstance(old, dict) or any(old.get(k) != new[k] for k in new):
             raise ValueError(f"output directory {str(out)!r} holds results of a different tracking run; "
@@ -393,6 +420,7 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
     doc = {
         **ident,
         "resolved": to_dict(cfg),
+        "contact": contact_dict(tracking, ctx.sim.subject),
         "protocol": protocol_dict(cfg),
         "target_at_nominal": ctx.problem.target.to_dict(),
         "step": {"K_B_theta_e_per_phase": ctx.problem.max_step().tolist()},
