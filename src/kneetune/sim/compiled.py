@@ -56,6 +56,7 @@ from numpy.typing import NDArray
 
 from kneetune.controller.fsm import FsmImpedanceController, FsmSnapshot
 from kneetune.impedance import Impedance
+from kneetune.interrupts import interrupts_deferred
 from kneetune.sim._compiled_kernel import (
     BAD_TORQUE,
     CAPTURED,
@@ -188,17 +189,18 @@ class _Loader:
             return None, CompiledBackend(False, f"Python loop (mj_step symbol not found: {exc})")
         if not address:
             return None, CompiledBackend(False, "Python loop (mj_step symbol not found)")
-        try:
-            kernel = build(cache=True)
-            where = "cached on disk"
-        except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        with interrupts_deferred():  # a Ctrl-C during the compilation would be dropped (kneetune.interrupts)
             try:
-                kernel = build(cache=False)
-            except Exception as exc2:  # any compiler failure selects the fallback
-                return None, CompiledBackend(False, f"Python loop (numba could not compile the loop: {exc2})")
-            where = f"not cached ({' '.join(str(exc).split())})"
-        except Exception as exc:  # any compiler failure selects the fallback
-            return None, CompiledBackend(False, f"Python loop (numba could not compile the loop: {exc})")
+                kernel = build(cache=True)
+                where = "cached on disk"
+            except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+                try:
+                    kernel = build(cache=False)
+                except Exception as exc2:  # any compiler failure selects the fallback
+                    return None, CompiledBackend(False, f"Python loop (numba could not compile the loop: {exc2})")
+                where = f"not cached ({' '.join(str(exc).split())})"
+            except Exception as exc:  # any compiler failure selects the fallback
+                return None, CompiledBackend(False, f"Python loop (numba could not compile the loop: {exc})")
         return _Compiled(kernel, int(address)), CompiledBackend(
             True, f"compiled (numba {numba.__version__}, nogil, {where}; mj_step from {os.path.basename(lib._name)})")
 
