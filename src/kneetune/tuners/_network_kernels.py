@@ -318,3 +318,16 @@ def nfqca_actor(pa0: Any, actor_hidden: int, n_u: int, pc: Any, critic_hidden: i
         _rprop_step(p, grad, prev, step, step_min, step_max)
         loss = _nfqca_actor_loss(p, actor_hidden, n_u, w1c, w2c, s, buf, grad)
     return p
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel for the argument types the learners pass
+    (C-contiguous float64 arrays, Python ints and floats), so that a learner's first update does
+    not compile: :func:`kneetune.tuners.networks.kernels` calls it with Ctrl-C held
+    (:mod:`kneetune.interrupts`)."""
+    z = np.zeros((2, 2))
+    critic = np.zeros(2 * 3 + 3)  # 2-2-1
+    actor = np.zeros(2 * 3 + 3 * 3)  # 2-2-3
+    fit(critic, 2, 0, z, np.zeros((2, 1)), 1, 0.0, 0.05, 1e-8, 1.0)
+    gpi_improve(actor, 2, critic, 2, z, np.zeros((6, 2)), np.ones(2), np.ones(3), 0.9, 1, 0.05, 1e-8, 1.0)
+    nfqca_actor(actor, 2, 3, np.zeros(2 * 6 + 3), 2, z, 1, 0.05, 1e-8, 1.0)

@@ -42,8 +42,11 @@ def kernels() -> tuple[ModuleType | None, str]:
         return None, f"NumPy reference (numba not importable: {type(exc).__name__}: {exc})"
     if getattr(numba.config, "DISABLE_JIT", False):
         return None, "NumPy reference (NUMBA_DISABLE_JIT is set)"
+    from kneetune.interrupts import interrupts_deferred
     from kneetune.tuners import _network_kernels
 
+    with interrupts_deferred():  # a Ctrl-C during numba's compilation would be dropped
+        _network_kernels.warm_up()
     return _network_kernels, f"numba {numba.__version__} kernels"
 
 
