@@ -53,7 +53,7 @@ def loop_timing(subject: str, seconds: float, *, with_tuner: bool, seed: int = 0
     settings = LegSettings()
     setup = prepare_trial(cfg, 0, settings)
     ses = start_virtual(subject, setup.initial, settings, paced=True)
-    wall0 = time.monotonic()
+    ticks0, wall0 = int(ses.source.status.a[0]), time.monotonic()
     try:
         if with_tuner:
             from kneetune.hardware.trial import run_leg_trial
@@ -73,7 +73,7 @@ def loop_timing(subject: str, seconds: float, *, with_tuner: bool, seed: int = 0
         wall = time.monotonic() - wall0
         ticks = int(ses.source.status.a[0])
         ses.stop()
-    out = timing(ses.path, ses.rate_hz, ticks, wall)
+    out = timing(ses.path, ses.rate_hz, ticks, wall, ticks0)
     ring = ses.source.ring
     rows = ring.rows(max(0, ring.count - ring.capacity + 1), ring.count)
     out["compute_us_p99"] = float(np.percentile(rows[COL["compute_us"]], 99))

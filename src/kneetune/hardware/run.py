@@ -77,7 +77,7 @@ def run_virtual_leg(cfg: ExperimentConfig, settings: LegSettings, opts: RunOptio
         })
     stall = fault.at_s if fault is not None and fault.fault is Fault.TUNER_STALL else None
     walker = LegWalker(subject, session.source, backend="osl-virtual", sink=logger, stall_at_s=stall)
-    wall0 = time.monotonic()
+    ticks0, wall0 = int(session.source.status.a[0]), time.monotonic()
     try:
         outcome = run_leg_trial(cfg, setup, walker)
         if fault is not None and fault.fault in (Fault.NAN_ENCODER, Fault.FROZEN_ENCODER, Fault.SDK_ERROR,
@@ -94,7 +94,7 @@ def run_virtual_leg(cfg: ExperimentConfig, settings: LegSettings, opts: RunOptio
     status = session.source.status
     ticks = int(status.a[0])
     exit_code = session.stop()
-    tm = timing(session.path, session.rate_hz, ticks, wall) if opts.paced else {
+    tm = timing(session.path, session.rate_hz, ticks, wall, ticks0) if opts.paced else {
         "rate_hz_mean": None, "period_p99_ms": None, "period_max_ms": None, "late_ticks": 0, "ticks": ticks}
     err_units, err = rendered_errors(walker.rendered, DephyUnits(settings.gear_ratio))
     out = {

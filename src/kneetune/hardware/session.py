@@ -254,8 +254,14 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
 
 
 # -- summary -------------------------------------------------------------------------
-def timing(path: Path, rate_hz: float, ticks: int, wall_s: float) -> dict[str, Any]:
-    """Loop rate and period statistics from the control process' period histogram."""
+def timing(path: Path, rate_hz: float, ticks: int, wall_s: float, ticks_at_start: int = 0) -> dict[str, Any]:
+    """Loop rate and period statistics from the control process' period histogram.
+
+    The rate is the ticks counted between the driver's two clock readings (``ticks_at_start``
+    when the ``wall_s`` window opened, ``ticks`` when it closed) over ``wall_s``: the loop
+    ticks before the window (from its start) and after it (until it stops), which the period
+    histogram includes, so the histogram's count over ``wall_s`` overstated a short run's rate
+    (a 3 s run in CI read 330 Hz)."""
     hist = np.array(block(path, "periods", HIST_BINS, create=False))
     n = int(hist.sum())
     if n == 0 or wall_s <= 0:
@@ -265,8 +271,9 @@ def timing(path: Path, rate_hz: float, ticks: int, wall_s: float) -> dict[str, A
     p99 = float(edges_ms[int(np.searchsorted(cdf, 0.99))])
     pmax = float(edges_ms[int(np.flatnonzero(hist)[-1])])
     late = int(hist[int(round(2.0 / rate_hz * 1e5)):].sum())
-    return {"rate_hz_mean": n / wall_s, "period_p99_ms": p99, "period_max_ms": pmax, "late_ticks": late,
-            "ticks": n}
+    window = ticks - ticks_at_start
+    return {"rate_hz_mean": (window if window > 0 else n) / wall_s, "period_p99_ms": p99, "period_max_ms": pmax,
+            "late_ticks": late, "ticks": n}
 
 
 def trips(status: Status) -> list[dict[str, Any]]:
