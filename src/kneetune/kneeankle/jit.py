@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -30,18 +31,34 @@ class Backend:
     description: str
 
 
-def jit_kernel(fn: F) -> tuple[F, Backend]:
-    """``(numba.njit(fn), backend)``, or ``(fn, backend)`` when numba is unavailable."""
+def numba_or_reason() -> tuple[ModuleType | None, str]:
+    """(the numba module, its version) when kernels can be compiled; (None, why not) when numba
+    cannot be imported or ``NUMBA_DISABLE_JIT`` is set.  The one check of every compiled kernel
+    (this module's, the MuJoCo loop's, GPI's and NFQCA's networks)."""
     try:
         import numba
     except (ImportError, OSError) as exc:  # OSError: llvmlite's shared library failed to load
-        return fn, Backend(False, f"pure Python (numba not importable: {type(exc).__name__}: {exc})")
+        return None, f"numba not importable: {type(exc).__name__}: {exc}"
     if getattr(numba.config, "DISABLE_JIT", False):
-        return fn, Backend(False, "pure Python (NUMBA_DISABLE_JIT is set)")
+        return None, "NUMBA_DISABLE_JIT is set"
+    return numba, str(numba.__version__)
+
+
+def njit_cached(fn: F) -> tuple[F, str]:
+    """``(numba.njit(fn), where its machine code is kept)``: cached on disk, or compiled in memory
+    when no cache location is writable.  numba must be importable (:func:`numba_or_reason`)."""
+    import numba
+
     try:
-        compiled = numba.njit(cache=True)(fn)
-        where = "cached on disk"
+        return cast(F, numba.njit(cache=True)(fn)), "cached on disk"
     except RuntimeError as exc:  # numba: "cannot cache function ...: no locator available"
-        compiled = numba.njit(cache=False)(fn)
-        where = f"not cached ({' '.join(str(exc).split())})"
-    return cast(F, compiled), Backend(True, f"numba {numba.__version__}, {where}")
+        return cast(F, numba.njit(cache=False)(fn)), f"not cached ({' '.join(str(exc).split())})"
+
+
+def jit_kernel(fn: F) -> tuple[F, Backend]:
+    """``(numba.njit(fn), backend)``, or ``(fn, backend)`` when numba is unavailable."""
+    numba, version = numba_or_reason()
+    if numba is None:
+        return fn, Backend(False, f"pure Python ({version})")
+    compiled, where = njit_cached(fn)
+    return compiled, Backend(True, f"numba {version}, {where}")

@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 from kneetune.controller.fsm import FsmImpedanceController, FsmSnapshot
 from kneetune.impedance import Impedance
 from kneetune.interrupts import interrupts_deferred
+from kneetune.kneeankle.jit import numba_or_reason
 from kneetune.sim._compiled_kernel import (
     BAD_TORQUE,
     CAPTURED,
@@ -176,12 +177,9 @@ class _Loader:
     def _load() -> tuple[_Compiled | None, CompiledBackend]:
         if os.environ.get("KNEETUNE_PYTHON_LOOP"):
             return None, CompiledBackend(False, "Python loop (KNEETUNE_PYTHON_LOOP is set)")
-        try:
-            import numba
-        except (ImportError, OSError) as exc:  # OSError: llvmlite's shared library failed to load
-            return None, CompiledBackend(False, f"Python loop (numba not importable: {type(exc).__name__}: {exc})")
-        if getattr(numba.config, "DISABLE_JIT", False):
-            return None, CompiledBackend(False, "Python loop (NUMBA_DISABLE_JIT is set)")
+        numba, version = numba_or_reason()
+        if numba is None:
+            return None, CompiledBackend(False, f"Python loop ({version})")
         try:
             lib = ctypes.CDLL(_mujoco_library())
             address = ctypes.cast(lib.mj_step, ctypes.c_void_p).value
@@ -202,7 +200,7 @@ class _Loader:
             except Exception as exc:  # any compiler failure selects the fallback
                 return None, CompiledBackend(False, f"Python loop (numba could not compile the loop: {exc})")
         return _Compiled(kernel, int(address)), CompiledBackend(
-            True, f"compiled (numba {numba.__version__}, nogil, {where}; mj_step from {os.path.basename(lib._name)})")
+            True, f"compiled (numba {version}, nogil, {where}; mj_step from {os.path.basename(lib._name)})")
 
 
 _LOADER = _Loader()

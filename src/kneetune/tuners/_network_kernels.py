@@ -22,16 +22,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import numba
 import numpy as np
+
+from kneetune.kneeankle.jit import njit_cached
 
 
 def _njit(fn: Callable[..., Any]) -> Any:
     """``numba.njit`` cached on disk, or in memory when no cache location is writable."""
-    try:
-        return numba.njit(cache=True)(fn)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return numba.njit(cache=False)(fn)
+    return njit_cached(fn)[0]
 
 
 @_njit

@@ -46,11 +46,11 @@ from numpy.typing import NDArray
 
 from kneetune.tuners.base import PerPhaseTuner
 from kneetune.tuners.networks import (
-    IMPLEMENTATIONS,
     MLP,
     RPROP_STEP0,
     RPROP_STEP_MAX,
     RPROP_STEP_MIN,
+    check_implementation,
     compiled_kernels,
     fit,
     rprop,
@@ -89,8 +89,7 @@ class GPIConfig:
     reference when numba is unavailable) or "numpy" (the reference).  Equal to rounding, not bitwise."""
 
     def __post_init__(self) -> None:
-        if self.networks not in IMPLEMENTATIONS:
-            raise ValueError(f"GPI networks = {self.networks!r} must be one of {', '.join(IMPLEMENTATIONS)}")
+        check_implementation("GPI networks", self.networks)
         for name in ("batch_size", "critic_hidden", "actor_hidden", "critic_epochs", "actor_epochs",
                      "model_samples"):
             v = getattr(self, name)

@@ -36,24 +36,28 @@ RPROP_STEP0, RPROP_STEP_MIN, RPROP_STEP_MAX = 0.05, 1e-8, 1.0
 @functools.cache
 def kernels() -> tuple[ModuleType | None, str]:
     """(the compiled kernel module, or None for the NumPy reference; a one-line description)."""
-    try:
-        import numba
-    except (ImportError, OSError) as exc:  # OSError: llvmlite's shared library failed to load
-        return None, f"NumPy reference (numba not importable: {type(exc).__name__}: {exc})"
-    if getattr(numba.config, "DISABLE_JIT", False):
-        return None, "NumPy reference (NUMBA_DISABLE_JIT is set)"
+    from kneetune.kneeankle.jit import numba_or_reason
+
+    numba, version = numba_or_reason()
+    if numba is None:
+        return None, f"NumPy reference ({version})"
     from kneetune.interrupts import interrupts_deferred
     from kneetune.tuners import _network_kernels
 
     with interrupts_deferred():  # a Ctrl-C during numba's compilation would be dropped
         _network_kernels.warm_up()
-    return _network_kernels, f"numba {numba.__version__} kernels"
+    return _network_kernels, f"numba {version} kernels"
+
+
+def check_implementation(owner: str, implementation: str) -> None:
+    """ValueError naming ``owner``'s setting unless ``implementation`` is one of :data:`IMPLEMENTATIONS`."""
+    if implementation not in IMPLEMENTATIONS:
+        raise ValueError(f"{owner} = {implementation!r} must be one of {', '.join(IMPLEMENTATIONS)}")
 
 
 def compiled_kernels(implementation: str) -> ModuleType | None:
     """The kernel module when ``implementation`` is ``"compiled"`` and numba works, else None."""
-    if implementation not in IMPLEMENTATIONS:
-        raise ValueError(f"network implementation {implementation!r} is not one of {', '.join(IMPLEMENTATIONS)}")
+    check_implementation("network implementation", implementation)
     return kernels()[0] if implementation == "compiled" else None
 
 

@@ -36,11 +36,11 @@ from numpy.typing import NDArray
 
 from kneetune.tuners.base import PerPhaseTuner
 from kneetune.tuners.networks import (
-    IMPLEMENTATIONS,
     MLP,
     RPROP_STEP0,
     RPROP_STEP_MAX,
     RPROP_STEP_MIN,
+    check_implementation,
     compiled_kernels,
     fit,
     rprop,
@@ -79,8 +79,7 @@ class NFQCAConfig:
     reference when numba is unavailable) or "numpy" (the reference).  Equal to rounding, not bitwise."""
 
     def __post_init__(self) -> None:
-        if self.networks not in IMPLEMENTATIONS:
-            raise ValueError(f"NFQCA networks = {self.networks!r} must be one of {', '.join(IMPLEMENTATIONS)}")
+        check_implementation("NFQCA networks", self.networks)
         for name in ("pattern_size", "update_every", "iterations", "critic_hidden", "actor_hidden",
                      "critic_epochs", "actor_epochs"):
             v = getattr(self, name)
