@@ -65,7 +65,7 @@ from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
 from kneetune.subjects.model import CONTACT_VARIANTS
 from kneetune.tuning.initial import InitialConfig, InitialDraw, InitialRule, acceptable
-from kneetune.tuning.problem import TuningProblem
+from kneetune.tuning.problem import Bounds, TuningProblem
 from kneetune.tuning.targets import Target
 
 Array = NDArray[np.float64]
@@ -351,7 +351,7 @@ def walks_continuously(sim: ContinuousSimulator, impedance: Impedance, intact: I
 
 def draw_pool(sim: ContinuousSimulator, config: TrackingConfig, level_intact: Impedance,
               rng: np.random.Generator, max_attempts: int = 200,
-              tolerance_peak_rad: float = 0.0263) -> list[Impedance]:
+              tolerance_peak_rad: float = Bounds.tolerance_peak_rad) -> list[Impedance]:
     """The terrain pool: ``config.terrain_pool`` intact impedances, each the level intact
     impedance x (1 + U(-spread, spread)) per parameter, kept when the walker walks
     ``pool_check_cycles`` continuous cycles with it (switched to from the level intact knee)
@@ -363,9 +363,9 @@ def draw_pool(sim: ContinuousSimulator, config: TrackingConfig, level_intact: Im
     high = np.maximum(centre * (1 - config.intact_spread), centre * (1 + config.intact_spread))
     nominal = sim.subject.nominal_impedance
     out: list[Impedance] = []
+    jitter = config.pool_max_jitter * tolerance_peak_rad
     for _ in range(max_attempts):
         cand = Impedance.from_array(rng.uniform(low, high))
-        jitter = config.pool_max_jitter * tolerance_peak_rad
         if walks_continuously(sim, nominal, cand, config.pool_check_cycles, before=level_intact,
                               max_jitter_rad=jitter) and (
                 jitter == 0 or walks_continuously(sim, nominal, cand, config.pool_check_cycles,
