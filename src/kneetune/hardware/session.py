@@ -254,7 +254,7 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
 
 
 # -- summary -------------------------------------------------------------------------
-def timing(path: Path, rate_hz: float, ticks: int, wall_s: float, ticks_at_start: int = 0) -> dict[str, Any]:
+def timing(path: Path, rate_hz: float, ticks: int, wall_s: float, ticks_at_start: int) -> dict[str, Any]:
     """Loop rate and period statistics from the control process' period histogram.
 
     The rate is the ticks counted between the driver's two clock readings (``ticks_at_start``
@@ -271,8 +271,7 @@ def timing(path: Path, rate_hz: float, ticks: int, wall_s: float, ticks_at_start
     p99 = float(edges_ms[int(np.searchsorted(cdf, 0.99))])
     pmax = float(edges_ms[int(np.flatnonzero(hist)[-1])])
     late = int(hist[int(round(2.0 / rate_hz * 1e5)):].sum())
-    window = ticks - ticks_at_start
-    return {"rate_hz_mean": (window if window > 0 else n) / wall_s, "period_p99_ms": p99, "period_max_ms": pmax,
+    return {"rate_hz_mean": (ticks - ticks_at_start) / wall_s, "period_p99_ms": p99, "period_max_ms": pmax,
             "late_ticks": late, "ticks": n}
 
 
