@@ -1,0 +1,130 @@
+"""Record the outputs of a fixed command set, and compare two recordings byte for byte.
+
+A package refactor must leave behaviour bit-identical: record before the change,
+record again after each step, and compare (provenance fields left out)::
+
+    python scripts/behaviour_snapshot.py record OUT_DIR
+    python scripts/behaviour_snapshot.py compare BASE_DIR NEW_DIR
+
+The command set: ``tune`` for every registered tuner, 3 trials on both presets;
+``track`` level; ``reproduce fpi-table3 --trials 2``; ``data collect``; ``pretrain``
+newton and pice; ``leg run --virtual``.  Each command's stdout (``--json``) is kept
+as ``<name>.json`` and its output directory as ``<name>/``.  Runs are short (few
+cycles) and seeded, so the recording takes minutes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+
+TUNERS = ("fpi", "dhdp", "oracle", "pice", "gpi", "nfqca", "newton", "cmaes", "bo")
+PRESETS = ("tutorial", "adult")
+# keys whose values name the machine, the commit or the clock, not the behaviour
+VOLATILE = {"provenance", "git_commit", "commit", "python", "platform", "host", "hostname", "created", "created_utc",
+            "started", "finished", "started_utc", "finished_utc", "elapsed_s", "wall_s", "wall_time_s", "pid",
+            "versions", "timestamp", "date", "machine", "duration_s", "out", "path", "data_files", "timing",
+            "argv", "cwd"}
+
+
+def commands(out: Path) -> list[tuple[str, list[str]]]:
+    cmds: list[tuple[str, list[str]]] = []
+    for tuner in TUNERS:
+        for preset in PRESETS:
+            name = f"tune-{tuner}-{preset}"
+            cmds.append((name, ["tune", "--tuner", tuner, "--subject", preset, "--trials", "3", "--max-cycles", "40",
+                                "--seed", "7", "--json", "--out", str(out / name)]))
+    cmds.append(("track-level", ["track", "--scenario", "level", "--tuner", "dhdp", "--trials", "2", "--max-cycles",
+                                 "30", "--seed", "3", "--json", "--out", str(out / "track-level")]))
+    cmds.append(("reproduce-fpi-table3", ["reproduce", "fpi-table3", "--trials", "2", "--max-cycles", "30", "--seed",
+                                          "5", "--json", "--out", str(out / "reproduce-fpi-table3")]))
+    (out / "data").mkdir(parents=True, exist_ok=True)
+    cmds.append(("data-collect", ["data", "collect", "--out", str(out / "data" / "collect.parquet"), "--updates",
+                                  "12", "--seed", "2", "--json"]))
+    cmds.append(("pretrain-pice", ["pretrain", "--tuner", "pice", "--data", str(out / "data" / "collect.parquet"),
+                                   "--out", str(out / "data" / "pice_policy.json"), "--seed", "1", "--json"]))
+    cmds.append(("pretrain-newton", ["pretrain", "--tuner", "newton", "--population", "2", "--out",
+                                     str(out / "data" / "newton_prior.json"), "--seed", "1", "--json"]))
+    cmds.append(("leg-run-virtual", ["leg", "run", "--virtual", "--fast", "--max-cycles", "15", "--seed", "4",
+                                     "--json", "--out", str(out / "leg-run-virtual")]))
+    return cmds
+
+
+def record(out: Path) -> int:
+    out.mkdir(parents=True, exist_ok=True)
+    exe = [sys.executable, "-m", "kneetune.cli.main"]
+    failed = 0
+    for name, args in commands(out):
+        proc = subprocess.run(exe + args, capture_output=True, text=True, env=os.environ.copy(), check=False)
+        (out / f"{name}.json").write_text(proc.stdout)
+        (out / f"{name}.rc").write_text(f"{proc.returncode}\n{proc.stderr[-4000:]}")
+        print(f"{name}: exit {proc.returncode}", flush=True)
+        failed += proc.returncode != 0
+    return 0
+
+
+def _strip(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _strip(v) for k, v in value.items() if k not in VOLATILE}
+    if isinstance(value, list):
+        return [_strip(v) for v in value]
+    if isinstance(value, str) and ("/" in value and ("snap" in value or "/tmp" in value or "/work" in value)):
+        return "<path>"
+    return value
+
+
+def _normal(path: Path) -> bytes:
+    if path.suffix == ".json" or path.suffix == ".rc":
+        text = path.read_text()
+        if path.suffix == ".rc":
+            return text.split("\n", 1)[0].encode()
+        try:
+            return json.dumps(_strip(json.loads(text)), sort_keys=True).encode()
+        except json.JSONDecodeError:
+            lines = [json.dumps(_strip(json.loads(x)), sort_keys=True) for x in text.splitlines() if x.strip()]
+            return "\n".join(lines).encode()
+    if path.suffix == ".parquet":
+        table = pq.read_table(path)
+        meta = {k: v for k, v in (table.schema.metadata or {}).items() if not k.startswith(b"kneetune.provenance")}
+        table = table.replace_schema_metadata(meta)
+        keep = [c for c in table.column_names if c not in VOLATILE]
+        return json.dumps(table.select(keep).to_pydict(), sort_keys=True, default=repr).encode()
+    if path.name == ".lock":
+        return b""
+    return path.read_bytes()
+
+
+def compare(base: Path, new: Path) -> int:
+    def files(root: Path) -> set[str]:
+        return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_file()}
+
+    a, b = files(base), files(new)
+    bad = 0
+    for rel in sorted(a ^ b):
+        print(f"only in {'base' if rel in a else 'new'}: {rel}")
+        bad += 1
+    for rel in sorted(a & b):
+        if _normal(base / rel) != _normal(new / rel):
+            print(f"differs: {rel}")
+            bad += 1
+    print(f"{len(a & b)} files compared, {bad} differences")
+    return 1 if bad else 0
+
+
+def main() -> int:
+    if len(sys.argv) == 3 and sys.argv[1] == "record":
+        return record(Path(sys.argv[2]))
+    if len(sys.argv) == 4 and sys.argv[1] == "compare":
+        return compare(Path(sys.argv[2]), Path(sys.argv[3]))
+    print(__doc__)
+    return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
