@@ -14,8 +14,7 @@ from kneetune.features import (
     phase_extremum,
     transition_time,
 )
-from kneetune.phases import Phase
-from kneetune.subjects.model import FsmThresholds
+from kneetune.phases import FsmThresholds, Phase
 
 TH = FsmThresholds()
 RATE = 300.0

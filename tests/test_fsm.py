@@ -6,8 +6,7 @@ import pytest
 
 from kneetune.controller.fsm import FsmImpedanceController
 from kneetune.impedance import Impedance
-from kneetune.phases import Phase
-from kneetune.subjects.model import FsmThresholds
+from kneetune.phases import FsmThresholds, Phase
 
 IMP = Impedance.from_array([[10.0, 1.0, 0.3], [20.0, 2.0, 0.1], [5.0, 0.5, 1.0], [2.0, 0.1, 0.05]])
 TH = FsmThresholds()

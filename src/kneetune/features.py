@@ -63,7 +63,7 @@ from numpy.typing import NDArray
 from kneetune.phases import PHASES, Phase
 
 if TYPE_CHECKING:  # subjects.model imports sim.results, which imports this module
-    from kneetune.subjects.model import FsmThresholds
+    from kneetune.phases import FsmThresholds
 
 PROFILE_POINTS = 101
 

@@ -1,7 +1,9 @@
-"""The four phases of the finite-state impedance controller, in gait order."""
+"""The four phases of the finite-state impedance controller, in gait order, and the FSM's transition thresholds."""
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from enum import IntEnum
 
 
@@ -40,3 +42,24 @@ def parse_phase(name: str) -> Phase:
         return Phase[name.strip().upper()]
     except KeyError:
         raise ValueError(f"unknown phase {name!r}; expected one of {', '.join(PHASE_NAMES)}") from None
+
+
+@dataclass(frozen=True)
+class FsmThresholds:
+    """Transition thresholds of the FSM (the papers' values as defaults).
+
+    With flexion-positive angles the papers' rules read:
+
+    * STF -> STE: knee > ``stance_flexion_min_rad``, knee rate and its smoothed
+      value <= ``rate_threshold_rad_per_s``, other foot force <= ``force_off_n``;
+    * STE -> SWF: other foot force > ``force_on_n``;
+    * SWF -> SWE: knee > ``swing_flexion_min_rad``, knee rate and its smoothed
+      value <= ``rate_threshold_rad_per_s``;
+    * SWE -> STF: own foot force > ``force_on_n`` (heel strike).
+    """
+
+    stance_flexion_min_rad: float = math.radians(5.0)
+    swing_flexion_min_rad: float = math.radians(10.0)
+    rate_threshold_rad_per_s: float = 0.08
+    force_on_n: float = 0.5
+    force_off_n: float = 0.5

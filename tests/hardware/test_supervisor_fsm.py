@@ -8,8 +8,7 @@ from kneetune.controller.fsm import FsmImpedanceController
 from kneetune.controller.prosthesis_fsm import ProsthesisOnlyRule, ProsthesisThresholds
 from kneetune.hardware.supervisor import Supervisor, SupervisorConfig, Trip
 from kneetune.impedance import Impedance
-from kneetune.phases import Phase
-from kneetune.subjects.model import FsmThresholds
+from kneetune.phases import FsmThresholds, Phase
 
 DT = 1 / 300
 

@@ -15,9 +15,9 @@ import sys
 import numpy as np
 import pytest
 
+from kneetune.jit import jit_kernel
 from kneetune.kneeankle import vpcdnn
 from kneetune.kneeankle.generate import generate_motion
-from kneetune.kneeankle.jit import jit_kernel
 from kneetune.kneeankle.qp import StepQP
 from kneetune.kneeankle.solvers import make_solver
 from kneetune.kneeankle.speed import default_profile

@@ -1,7 +1,7 @@
 """Finite-state impedance controller (FS-IC) of one knee.
 
 Four phases in a ring, STF -> STE -> SWF -> SWE -> STF (FPI paper Sec. II,
-dHDP paper Sec. II; thresholds in :class:`~kneetune.subjects.model.FsmThresholds`).
+dHDP paper Sec. II; thresholds in :class:`~kneetune.phases.FsmThresholds`).
 In each phase the knee follows the impedance law (FPI eq. (2), written with the
 restoring sign of the flexion-positive convention)::
 
@@ -32,8 +32,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from kneetune.impedance import Impedance
-from kneetune.phases import Phase
-from kneetune.subjects.model import FsmThresholds
+from kneetune.phases import FsmThresholds, Phase
 
 
 @dataclass(frozen=True, slots=True)

@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass
 
 from kneetune.controller.fsm import leaves_swing_flexion
-from kneetune.subjects.model import FsmThresholds
+from kneetune.phases import FsmThresholds
 
 
 @dataclass(frozen=True)

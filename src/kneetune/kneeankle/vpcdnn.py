@@ -42,7 +42,7 @@ whose desired speed is out of reach come without an equality
 
 Two backends run the same kernel, :func:`network` (scalar arithmetic: for a
 3-dimensional state that beats numpy's per-call overhead): ``vpcdnn`` compiles
-it with numba (:mod:`kneetune.kneeankle.jit`; the same IEEE operations in the
+it with numba (:mod:`kneetune.jit`; the same IEEE operations in the
 same order, so the same solutions), ``vpcdnn-python`` interprets it (the
 reference).  Without numba, ``vpcdnn`` falls back to the interpreted kernel and
 says so (:func:`network_backend`, a one-line ``RuntimeWarning``).
@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kneetune.kneeankle.jit import Backend, jit_kernel
+from kneetune.jit import Backend, jit_kernel
 from kneetune.kneeankle.qp import StepQP
 
 Vec = NDArray[np.float64]

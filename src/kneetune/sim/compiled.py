@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 from kneetune.controller.fsm import FsmImpedanceController, FsmSnapshot
 from kneetune.impedance import Impedance
 from kneetune.interrupts import interrupts_deferred
-from kneetune.kneeankle.jit import numba_or_reason
+from kneetune.jit import numba_or_reason
 from kneetune.sim._compiled_kernel import (
     BAD_TORQUE,
     CAPTURED,

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance, ImpedanceRange
+from kneetune.phases import FsmThresholds
 from kneetune.sim.results import GaitVariation
 
 
@@ -105,27 +106,6 @@ class HipServo:
 
     kp_nm_per_rad: float
     kv_nms_per_rad: float
-
-
-@dataclass(frozen=True)
-class FsmThresholds:
-    """Transition thresholds of the FSM (the papers' values as defaults).
-
-    With flexion-positive angles the papers' rules read:
-
-    * STF -> STE: knee > ``stance_flexion_min_rad``, knee rate and its smoothed
-      value <= ``rate_threshold_rad_per_s``, other foot force <= ``force_off_n``;
-    * STE -> SWF: other foot force > ``force_on_n``;
-    * SWF -> SWE: knee > ``swing_flexion_min_rad``, knee rate and its smoothed
-      value <= ``rate_threshold_rad_per_s``;
-    * SWE -> STF: own foot force > ``force_on_n`` (heel strike).
-    """
-
-    stance_flexion_min_rad: float = math.radians(5.0)
-    swing_flexion_min_rad: float = math.radians(10.0)
-    rate_threshold_rad_per_s: float = 0.08
-    force_on_n: float = 0.5
-    force_off_n: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from kneetune.kneeankle.jit import njit_cached
+from kneetune.jit import njit_cached
 
 
 def _njit(fn: Callable[..., Any]) -> Any:

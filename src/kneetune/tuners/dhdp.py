@@ -46,7 +46,8 @@ from numpy.typing import NDArray
 
 from kneetune.tuners.base import PerPhaseTuner, Tuner
 from kneetune.tuners.policy import POLICY_ARTEFACT, load_policy, policy_document
-from kneetune.tuners.registry import BuildContext, TunerSpec, check_flag, check_integer, check_number
+from kneetune.tuners.registry import BuildContext, TunerSpec
+from kneetune.validate import check_flag, check_integer, check_number
 
 Array = NDArray[np.float64]
 

@@ -98,7 +98,8 @@ from kneetune.phases import PHASE_NAMES
 from kneetune.tuners.base import PerPhaseTuner, Tuner
 from kneetune.tuners.basis import LinearStateFeatures, QBasis, make_q_basis, min_over_box
 from kneetune.tuners.policy import POLICY_ARTEFACT, load_policy, policy_document
-from kneetune.tuners.registry import BuildContext, TunerSpec, check_flag, check_integer, check_number
+from kneetune.tuners.registry import BuildContext, TunerSpec
+from kneetune.validate import check_flag, check_integer, check_number
 
 if TYPE_CHECKING:
     from kneetune.tuning.cost import StageCost

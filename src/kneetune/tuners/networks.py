@@ -36,7 +36,7 @@ RPROP_STEP0, RPROP_STEP_MIN, RPROP_STEP_MAX = 0.05, 1e-8, 1.0
 @functools.cache
 def kernels() -> tuple[ModuleType | None, str]:
     """(the compiled kernel module, or None for the NumPy reference; a one-line description)."""
-    from kneetune.kneeankle.jit import numba_or_reason
+    from kneetune.jit import numba_or_reason
 
     numba, version = numba_or_reason()
     if numba is None:

@@ -245,7 +245,7 @@ def iterate21(a: Array, b: Array, r0: Array, scale: float, radius: float, iterat
     """The iteration (21) ``r_{j+1} = proj_E[r_j - (scale / j)(A r_j - b)]``, each projection by
     Dykstra's algorithm as :func:`dykstra`; returns (r, steps) (steps > ``iterations`` if it
     stopped before the tolerance).  Written in scalar loops so that numba compiles it
-    (:func:`kneetune.kneeankle.jit.jit_kernel`); the basis maps come in as arrays."""
+    (:func:`kneetune.jit.jit_kernel`); the basis maps come in as arrays."""
     n = index.shape[0]
     m = r0.shape[0]
     r = r0.copy()
@@ -289,7 +289,7 @@ def iterate21(a: Array, b: Array, r0: Array, scale: float, radius: float, iterat
 
 @functools.cache
 def _iterate21() -> Any:
-    from kneetune.kneeankle.jit import jit_kernel
+    from kneetune.jit import jit_kernel
 
     fn, _ = jit_kernel(iterate21)
     return fn

@@ -30,12 +30,12 @@ from kneetune.sim.variability import HumanVariability
 from kneetune.subjects import SUBJECT_NAMES
 from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuners import registry
-from kneetune.tuners.registry import check_integer, check_number
 from kneetune.tuning.cost import StageCost
 from kneetune.tuning.initial import InitialConfig
 from kneetune.tuning.noise import NOISE_PRESETS
 from kneetune.tuning.problem import ActionStep, Bounds
 from kneetune.tuning.protocol import ProtocolConfig
+from kneetune.validate import check_integer, check_number
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 MAX_TRIALS = 100_000

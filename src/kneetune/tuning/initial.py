@@ -32,8 +32,8 @@ import numpy as np
 from kneetune.features import KneeFeatures
 from kneetune.impedance import Impedance
 from kneetune.interfaces import Simulator
-from kneetune.tuners.registry import check_flag, check_integer, check_number
 from kneetune.tuning.problem import TuningProblem
+from kneetune.validate import check_flag, check_integer, check_number
 
 
 class InitialRule(StrEnum):

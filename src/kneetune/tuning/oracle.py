@@ -19,8 +19,9 @@ from kneetune.impedance import Impedance
 from kneetune.interfaces import Simulator
 from kneetune.tuners.base import PerPhaseTuner
 from kneetune.tuners.linear import LinearFeedback, lqr_gain
-from kneetune.tuners.registry import BuildContext, TunerSpec, check_number
+from kneetune.tuners.registry import BuildContext, TunerSpec
 from kneetune.tuning.problem import TuningProblem
+from kneetune.validate import check_number
 
 Array = NDArray[np.float64]
 

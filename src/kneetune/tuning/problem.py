@@ -39,9 +39,9 @@ from numpy.typing import NDArray
 
 from kneetune.features import KneeFeatures
 from kneetune.impedance import Impedance, ImpedanceRange
-from kneetune.tuners.registry import check_number
 from kneetune.tuning.cost import StageCost
 from kneetune.tuning.targets import Target
+from kneetune.validate import check_number
 
 Array = NDArray[np.float64]
 

@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance
-from kneetune.tuners.registry import check_flag, check_number
 from kneetune.tuning.success import SuccessCriterion
+from kneetune.validate import check_flag, check_number
 
 if TYPE_CHECKING:
     from kneetune.tuners.base import Tuner
