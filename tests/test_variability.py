@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from kneetune.sim.results import NOMINAL_GAIT
 from kneetune.sim.variability import HumanVariability, draw_variation
+from kneetune.subjects.variation import NOMINAL_GAIT
 
 
 def test_draws_are_seeded_and_bounded():

@@ -13,10 +13,11 @@ import pytest
 from kneetune.impedance import Impedance
 from kneetune.sim import compiled
 from kneetune.sim.registry import make_physics, make_simulator
-from kneetune.sim.results import EpisodeStart, EvaluationMode, GaitVariation, WalkResult
+from kneetune.sim.results import EpisodeStart, EvaluationMode, WalkResult
 from kneetune.sim.runner import WalkingSimulator, run_episode
 from kneetune.sim.variability import HumanVariability, draw_variation
 from kneetune.subjects import SUBJECT_NAMES, Subject, make_subject
+from kneetune.subjects.variation import GaitVariation
 from tests.conftest import require_backend
 
 CONT = EvaluationMode.CONTINUOUS

@@ -10,9 +10,9 @@ import pytest
 from kneetune.impedance import Impedance
 from kneetune.sim.continuous import ContinuousSimulator, continuous_variation, make_continuous_simulator
 from kneetune.sim.registry import make_physics, make_simulator
-from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
 from kneetune.sim.runner import run_episode
 from kneetune.subjects import make_subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 from tests.conftest import require_backend
 
 

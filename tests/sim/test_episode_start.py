@@ -12,9 +12,10 @@ from kneetune.controller.fsm import FsmImpedanceController
 from kneetune.impedance import Impedance
 from kneetune.phases import Phase
 from kneetune.sim.registry import make_physics, make_simulator
-from kneetune.sim.results import NOMINAL_GAIT, EpisodeStart, GaitVariation
+from kneetune.sim.results import EpisodeStart
 from kneetune.sim.runner import WalkingSimulator
 from kneetune.subjects import SUBJECT_NAMES, make_subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 from tests.conftest import require_backend
 
 VARIATION = GaitVariation(amplitude_scale=1.004, period_scale=0.999, phase_shift=0.001, speed_scale=1.003)

@@ -8,9 +8,10 @@ import pytest
 from kneetune.impedance import Impedance
 from kneetune.sim.many import ManyWalkers
 from kneetune.sim.registry import make_simulator
-from kneetune.sim.results import EpisodeStart, EvaluationMode, GaitVariation
+from kneetune.sim.results import EpisodeStart, EvaluationMode
 from kneetune.sim.variability import HumanVariability, draw_variation
 from kneetune.subjects import make_subject
+from kneetune.subjects.variation import GaitVariation
 from tests.conftest import require_backend
 from tests.sim.test_compiled_loop import assert_identical
 

@@ -30,9 +30,9 @@ from kneetune.sim.opensim_backend import (  # noqa: E402
 )
 from kneetune.sim.opensim_export import export_osim  # noqa: E402
 from kneetune.sim.physics import Observation  # noqa: E402
-from kneetune.sim.results import NOMINAL_GAIT, GaitVariation  # noqa: E402
 from kneetune.sim.runner import run_episode  # noqa: E402
 from kneetune.subjects import make_subject  # noqa: E402
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation  # noqa: E402
 
 TUTORIAL = make_subject("tutorial")
 

@@ -11,8 +11,9 @@ import pytest
 from kneetune.impedance import Impedance, ImpedanceRange
 from kneetune.sim.clean import clean_cycle_violations
 from kneetune.sim.registry import BACKENDS, make_simulator
-from kneetune.sim.results import EpisodeStart, EvaluationMode, GaitVariation
+from kneetune.sim.results import EpisodeStart, EvaluationMode
 from kneetune.subjects import SUBJECT_NAMES, make_subject
+from kneetune.subjects.variation import GaitVariation
 from tests.conftest import require_backend
 
 

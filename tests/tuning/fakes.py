@@ -16,8 +16,9 @@ import numpy as np
 
 from kneetune.features import PROFILE_POINTS, GaitCycle, KneeFeatures, PhaseFeatures
 from kneetune.impedance import Impedance
-from kneetune.sim.results import EvaluationMode, GaitVariation, WalkResult
+from kneetune.sim.results import EvaluationMode, WalkResult
 from kneetune.subjects import Subject, make_subject
+from kneetune.subjects.variation import GaitVariation
 
 P0 = np.array([0.316, 0.09, 1.045, 0.05])  # nominal peaks [rad]
 D0 = np.array([0.183, 0.363, 0.280, 0.293])  # nominal durations [s]

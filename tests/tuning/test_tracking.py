@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from kneetune.impedance import Impedance
-from kneetune.sim.results import NOMINAL_GAIT
+from kneetune.subjects.variation import NOMINAL_GAIT
 from kneetune.tuning.config import ExperimentConfig, with_overrides
 from kneetune.tuning.cost import StageCost
 from kneetune.tuning.env import TuningEnv

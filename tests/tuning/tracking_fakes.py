@@ -13,8 +13,9 @@ from dataclasses import dataclass, field
 
 from kneetune.features import GaitCycle
 from kneetune.impedance import Impedance
-from kneetune.sim.results import NOMINAL_GAIT, EvaluationMode, GaitVariation, WalkResult
+from kneetune.sim.results import EvaluationMode, WalkResult
 from kneetune.subjects import Subject, make_subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 from tests.tuning.fakes import FakeSimulator, _knee
 
 

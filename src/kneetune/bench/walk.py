@@ -40,9 +40,10 @@ from kneetune.impedance import Impedance
 from kneetune.report.benchmarks_md import section_preamble, update_section
 from kneetune.sim.compare import DURATION_TOLERANCE_FRAC, PEAK_TOLERANCE_DEG, EngineComparison, compare_engines
 from kneetune.sim.registry import backend_available, make_simulator
-from kneetune.sim.results import NOMINAL_GAIT, EvaluationMode, WalkResult
+from kneetune.sim.results import EvaluationMode, WalkResult
 from kneetune.sim.runner import WalkingSimulator
 from kneetune.subjects import Subject, make_subject
+from kneetune.subjects.variation import NOMINAL_GAIT
 
 CONT = EvaluationMode.CONTINUOUS
 

@@ -56,9 +56,9 @@ def search(
     ] = False,
 ) -> None:
     """Evolution-strategy search of a clean, robust nominal impedance (starts at the preset's)."""
+    from kneetune.sim.operating_point import describe, search_operating_point
     from kneetune.sim.registry import make_simulator, require_backend
     from kneetune.subjects import make_subject
-    from kneetune.subjects.operating_point import describe, search_operating_point
 
     with user_errors():
         require_backend(backend)
@@ -79,9 +79,9 @@ def ranges(
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
 ) -> None:
     """One-parameter-at-a-time scan of where the nominal cycle stays clean (Markdown table)."""
+    from kneetune.sim.feasibility import format_scans, scan_ranges
     from kneetune.sim.registry import make_simulator, require_backend
     from kneetune.subjects import make_subject
-    from kneetune.subjects.feasibility import format_scans, scan_ranges
 
     with user_errors():
         require_backend(backend)

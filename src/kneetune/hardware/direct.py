@@ -7,7 +7,7 @@ a time when the walker asks for rows.  It is the *direct simulation* of the
 leg: with the same subject, settings and seed, a trial on it gives the same
 features as a trial on the virtual leg's processes (tested), and it runs
 where the SDK is not installed.  :func:`direct_walker` wraps it as a
-:class:`~kneetune.interfaces.Simulator` (:class:`~kneetune.hardware.walker.LegWalker`).
+:class:`~kneetune.sim.simulator.Simulator` (:class:`~kneetune.hardware.walker.LegWalker`).
 """
 
 from __future__ import annotations
@@ -163,7 +163,7 @@ class _ExactUnits(DephyUnits):
 
 def direct_walker(subject: Subject, initial: Impedance, settings: LegSettings | None = None, *,
                   fault: FaultSpec | None = None, sink: CycleSink | None = None) -> LegWalker:
-    """A :class:`~kneetune.interfaces.Simulator` on the direct leg (one process, no SDK)."""
+    """A :class:`~kneetune.sim.simulator.Simulator` on the direct leg (one process, no SDK)."""
     leg = DirectLeg(subject, initial, settings, fault=fault)
     return LegWalker(subject, leg, backend="leg-direct", sink=sink,
                      stall_at_s=fault.at_s if fault is not None and fault.fault.value == "tuner-stall" else None)

@@ -39,8 +39,8 @@ from kneetune.controller.fsm import FsmImpedanceController
 from kneetune.hardware.dephy import DephyUnits
 from kneetune.phases import Phase
 from kneetune.sim.physics import Observation, Physics
-from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 
 #: device register layout (float64 array of REG_N)
 REG_MODE = 0  #: 0 idle (no torque), 3 impedance (the SDK's CONTROL_MODES values)

@@ -1,4 +1,4 @@
-"""The leg as a :class:`~kneetune.interfaces.Simulator`: what the tuner process sees.
+"""The leg as a :class:`~kneetune.sim.simulator.Simulator`: what the tuner process sees.
 
 :meth:`LegWalker.walk` hands the impedance (validated against the subject's
 admissible range) to the control process through the mailbox, to be applied
@@ -36,8 +36,9 @@ from kneetune.features import GaitCycle, KneeSignals, knee_cycle_features
 from kneetune.hardware.shm import COL, S_HEEL_STRIKES, S_STARTED, Mailbox, Ring, Status
 from kneetune.impedance import Impedance
 from kneetune.phases import PHASES
-from kneetune.sim.results import EvaluationMode, GaitVariation, WalkResult
+from kneetune.sim.results import EvaluationMode, WalkResult
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import GaitVariation
 
 Array = NDArray[np.float64]
 
@@ -135,7 +136,7 @@ class CycleReader:
 
 
 class LegWalker:
-    """:class:`~kneetune.interfaces.Simulator` on a leg (virtual or real); see the module docstring."""
+    """:class:`~kneetune.sim.simulator.Simulator` on a leg (virtual or real); see the module docstring."""
 
     def __init__(
         self,
@@ -170,7 +171,7 @@ class LegWalker:
         return self._subject
 
     def rendered_impedance(self) -> Array | None:
-        """:class:`~kneetune.interfaces.RendersImpedance`: the last measured cycle's rendered impedance."""
+        """:class:`~kneetune.sim.simulator.RendersImpedance`: the last measured cycle's rendered impedance."""
         if not self.rendered:
             return None
         return np.asarray(self.rendered[-1].rendered, dtype=np.float64).reshape(12).copy()

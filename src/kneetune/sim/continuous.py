@@ -1,6 +1,6 @@
 """Continuous walking: one simulation across impedance updates, one gait cycle per ``walk``.
 
-:class:`ContinuousSimulator` is a :class:`~kneetune.interfaces.Simulator`
+:class:`ContinuousSimulator` is a :class:`~kneetune.sim.simulator.Simulator`
 whose walker never stops between evaluations, as on a person: ``walk(I)``
 applies ``I`` at the next prosthetic heel strike, walks that gait cycle and
 returns it with the intact knee's cycle half a gait later
@@ -58,9 +58,10 @@ import numpy as np
 from kneetune.features import GaitCycle, extract_cycles, heel_strike_indices
 from kneetune.impedance import Impedance
 from kneetune.sim.physics import Physics, PhysicsSnapshot
-from kneetune.sim.results import NOMINAL_GAIT, EvaluationMode, GaitVariation, Trace, WalkResult
+from kneetune.sim.results import EvaluationMode, Trace, WalkResult
 from kneetune.sim.runner import HISTORY_TICKS, TickState, run_episode
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 
 #: simulated time budget of one cycle, in hip periods (a cycle that takes longer is a fall)
 _CYCLE_BUDGET_PERIODS = 2.5

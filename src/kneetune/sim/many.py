@@ -24,9 +24,10 @@ from types import TracebackType
 
 from kneetune.impedance import Impedance
 from kneetune.sim.registry import make_simulator
-from kneetune.sim.results import NOMINAL_GAIT, EpisodeStart, EvaluationMode, GaitVariation, WalkResult
+from kneetune.sim.results import EpisodeStart, EvaluationMode, WalkResult
 from kneetune.sim.runner import LoopChoice, WalkingSimulator
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 
 #: most walker threads one evaluator runs
 MAX_THREADS = 64

@@ -26,8 +26,8 @@ from numpy.typing import NDArray
 
 from kneetune.sim.mjcf import build_mjcf
 from kneetune.sim.physics import Observation
-from kneetune.sim.results import GaitVariation
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import GaitVariation
 
 _CHUNK_S = 2.0
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)

@@ -68,8 +68,8 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
     ) from exc
 
 from kneetune.sim.physics import Observation
-from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
 from kneetune.subjects.model import HipTrajectory, Subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 
 GRAVITY_M_PER_S2 = 9.80665
 #: knots per second of the hip splines, and the extra time on both ends

@@ -19,8 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from kneetune.sim.results import GaitVariation
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import GaitVariation
 
 
 @dataclass(frozen=True, slots=True)

@@ -46,8 +46,9 @@ from kneetune.features import GaitCycle, extract_cycles
 from kneetune.impedance import Impedance
 from kneetune.phases import Phase
 from kneetune.sim.physics import Observation, Physics, PhysicsSnapshot
-from kneetune.sim.results import NOMINAL_GAIT, EpisodeStart, EvaluationMode, GaitVariation, Trace, WalkResult
+from kneetune.sim.results import EpisodeStart, EvaluationMode, Trace, WalkResult
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 
 #: continuous mode: called at each prosthetic heel strike with the number of
 #: complete cycles so far; returns the impedance for the next cycle or None.
@@ -393,7 +394,7 @@ class _StartCache:
 
 
 class WalkingSimulator:
-    """A :class:`~kneetune.interfaces.Simulator` over any :class:`Physics` backend.
+    """A :class:`~kneetune.sim.simulator.Simulator` over any :class:`Physics` backend.
 
     ``start`` chooses where an episodic evaluation starts
     (:class:`~kneetune.sim.results.EpisodeStart`).  The nominal heel-strike
@@ -504,7 +505,7 @@ class WalkingSimulator:
         schedule: ImpedanceSchedule | None = None,
         measure_intact: bool | None = None,
     ) -> WalkResult:
-        """See :meth:`kneetune.interfaces.Simulator.walk`.
+        """See :meth:`kneetune.sim.simulator.Simulator.walk`.
 
         Episodic: ``cycles`` fresh simulations, each yielding one measured
         cycle (where it starts: the simulator's ``start``).  Continuous: one

@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 
 from kneetune.features import DurationDefinition
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
 from kneetune.phases import Phase
+from kneetune.sim.simulator import Simulator
 
 Array = NDArray[np.float64]
 

@@ -1,7 +1,7 @@
 """Human gait-to-gait variability: one model, used by ``kneetune walk`` and the tuning protocol.
 
 Every measured gait cycle may walk with its own
-:class:`~kneetune.sim.results.GaitVariation`, drawn from independent normals
+:class:`~kneetune.subjects.variation.GaitVariation`, drawn from independent normals
 clipped at 3 standard deviations, around the identity: hip amplitude scale
 sd 0.5 %, hip period scale sd 0.125 %, hip phase shift sd 0.00125 cycle,
 hip offset sd 0.125 deg, initial forward speed scale sd 0.5 %.
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kneetune.sim.results import GaitVariation
+from kneetune.subjects.variation import GaitVariation
 
 
 @dataclass(frozen=True)

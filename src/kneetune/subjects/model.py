@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance, ImpedanceRange
 from kneetune.phases import FsmThresholds
-from kneetune.sim.results import GaitVariation
+from kneetune.subjects.variation import GaitVariation
 
 
 def _positive(name: str, value: float) -> None:

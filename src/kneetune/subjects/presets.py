@@ -7,7 +7,7 @@ operating point recorded in ``shared/reference/simulation-notes.md`` (found on
 a MuJoCo prototype) gave a clean cycle on our ``tutorial`` walker but made our
 ``adult`` buckle: the two models differ in details the notes do not record.
 So each preset's nominal impedance was searched on this package's own MuJoCo
-walker with :mod:`kneetune.subjects.operating_point` (``kneetune subject
+walker with :mod:`kneetune.sim.operating_point` (``kneetune subject
 search --subject NAME --seed 0``; an evolution strategy of 30-40 generations
 of 16 started from the notes' values), for a clean, human-like cycle that
 stays clean under joint +-15 % / +-3 deg changes of all parameters.  The

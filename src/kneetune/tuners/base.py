@@ -3,7 +3,7 @@
 Two levels:
 
 * :class:`PhaseTuner`: one phase's learner (FPI, dHDP, ...).  It extends
-  :class:`kneetune.interfaces.PhaseLearner` (``act`` / ``observe``) with a
+  :class:`kneetune.sim.simulator.PhaseLearner` (``act`` / ``observe``) with a
   reset notice and a few counters.
 * :class:`Tuner`: what the trial protocol drives.  It maps the four phases'
   states (a 4 x 2 array) to the four phases' actions (a 4 x 3 array).  Four
@@ -24,7 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from kneetune.interfaces import PhaseLearner
+from kneetune.sim.simulator import PhaseLearner
 
 N_STATE = 2
 N_ACTION = 3
@@ -33,7 +33,7 @@ N_PHASES = 4
 
 @runtime_checkable
 class PhaseTuner(PhaseLearner, Protocol):
-    """One phase's learner: :class:`kneetune.interfaces.PhaseLearner` (``act`` /
+    """One phase's learner: :class:`kneetune.sim.simulator.PhaseLearner` (``act`` /
     ``observe``) plus a reset notice and counters."""
 
     def notify_reset(self) -> None:

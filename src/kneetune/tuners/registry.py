@@ -30,7 +30,7 @@ from kneetune.tuners.base import Tuner
 
 if TYPE_CHECKING:
     from kneetune.impedance import Impedance
-    from kneetune.interfaces import Simulator
+    from kneetune.sim.simulator import Simulator
     from kneetune.tuning.cost import StageCost
     from kneetune.tuning.problem import TuningProblem
 

@@ -4,7 +4,7 @@
 decisions (FPI Section V-A, dHDP Table I, the authors' programs):
 
 1. the impedance ``I_k`` is walked for ``cycles_per_update`` gait cycles
-   (each a measurement of the :class:`~kneetune.interfaces.Simulator`: a
+   (each a measurement of the :class:`~kneetune.sim.simulator.Simulator`: a
    fresh episodic cycle by default, or a cycle on a real or virtual leg;
    with human variability each cycle walks its own gait variation) and the
    features are averaged;
@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 
 from kneetune.features import GaitCycle, KneeFeatures
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
+from kneetune.sim.simulator import Simulator
 from kneetune.tuning.noise import NoiseModel, NoiseSpec
 from kneetune.tuning.problem import TuningProblem
 from kneetune.tuning.protocol import (

@@ -49,9 +49,9 @@ import numpy as np
 
 from kneetune.fileio import read_json
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
+from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from kneetune._gym_registration import ENV_ID
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
+from kneetune.sim.simulator import Simulator
 from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.env import TuningEnv
 from kneetune.tuning.experiment import build_problem, build_simulator

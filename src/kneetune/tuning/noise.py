@@ -8,7 +8,7 @@
   scaled units), added to the action before it is applied; the learner
   records the action it commanded.
 * **Human variability**: every measured gait cycle walks with a fresh
-  :class:`~kneetune.sim.results.GaitVariation` drawn by
+  :class:`~kneetune.subjects.variation.GaitVariation` drawn by
   :func:`kneetune.sim.variability.draw_variation` (magnitudes and their
   measured effect documented there).
 """
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from kneetune.sim.results import GaitVariation
 from kneetune.sim.variability import HumanVariability, draw_variation
+from kneetune.subjects.variation import GaitVariation
 
 NOISE_PRESETS: tuple[str, ...] = ("none", "sensor5", "sensor10", "actuator5", "actuator10", "human")
 

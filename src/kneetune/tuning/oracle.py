@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
+from kneetune.sim.simulator import Simulator
 from kneetune.tuners.base import PerPhaseTuner
 from kneetune.tuners.linear import LinearFeedback, lqr_gain
 from kneetune.tuners.registry import BuildContext, TunerSpec

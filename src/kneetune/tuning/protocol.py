@@ -115,7 +115,7 @@ class TrialRecord:
     event: list[str] = field(default_factory=list)
     impedance: list[Array] = field(default_factory=list)  #: (12,) impedance walked
     #: (12,) impedance the device rendered, per update, when the simulator reports it (a leg:
-    #: :class:`~kneetune.interfaces.RendersImpedance`); empty on the simulators, which render exactly
+    #: :class:`~kneetune.sim.simulator.RendersImpedance`); empty on the simulators, which render exactly
     rendered_impedance: list[Array] = field(default_factory=list)
     peak_error_rad: list[Array] = field(default_factory=list)  #: (4,) true (noise-free) features
     duration_error_frac: list[Array] = field(default_factory=list)  #: (4,) fraction of the duration reference

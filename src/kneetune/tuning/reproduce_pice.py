@@ -27,7 +27,7 @@ they do not share initial impedances with the tested trials.
   random initial policies on the same subjects: success, updates, phases that
   needed updates, and the per-phase stage cost over the updates of trial 0.
   The changed pace is a subject whose hip trajectory period is scaled
-  (:class:`PacedFactory`), not a per-cycle :class:`~kneetune.sim.results.GaitVariation`:
+  (:class:`PacedFactory`), not a per-cycle :class:`~kneetune.subjects.variation.GaitVariation`:
   the environment passes gait variations only as human noise, drawn per cycle
   around the nominal gait, and the subject's nominal heel-strike start, its
   reachable target and the initial draw then all belong to the new pace.

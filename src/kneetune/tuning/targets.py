@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 from kneetune.features import KneeFeatures
 from kneetune.fileio import angle_rad, phase_tables, read_toml, required
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
 from kneetune.phases import PHASE_NAMES
+from kneetune.sim.simulator import Simulator
 
 
 @dataclass(frozen=True)

@@ -41,11 +41,11 @@ import numpy as np
 import kneetune
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
-from kneetune.interfaces import Simulator
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.benchmarks_md import git_commit
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
+from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
 from kneetune.tuners import registry
 from kneetune.tuners.policy import POLICY_ARTEFACT

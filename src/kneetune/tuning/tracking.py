@@ -62,8 +62,8 @@ from numpy.typing import NDArray
 from kneetune.features import GaitCycle, KneeFeatures
 from kneetune.impedance import Impedance
 from kneetune.sim.continuous import ContinuousSimulator
-from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
 from kneetune.subjects.model import CONTACT_VARIANTS
+from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 from kneetune.tuning.initial import InitialConfig, InitialDraw, InitialRule, acceptable
 from kneetune.tuning.problem import Bounds, TuningProblem
 from kneetune.tuning.targets import Target

@@ -31,9 +31,9 @@ from numpy.typing import NDArray
 
 from kneetune.features import GaitCycle
 from kneetune.impedance import Impedance, ImpedanceRange
-from kneetune.interfaces import Simulator
 from kneetune.sim.clean import clean_cycle_violations
 from kneetune.sim.results import EvaluationMode
+from kneetune.sim.simulator import Simulator
 from kneetune.subjects.model import Subject
 
 HUMAN_PEAKS_DEG = np.array([18.0, 5.0, 60.0, 3.0])

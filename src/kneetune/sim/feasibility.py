@@ -15,9 +15,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from kneetune.impedance import PARAMETER_SHORT, Impedance, ImpedanceRange
-from kneetune.interfaces import Simulator
 from kneetune.phases import PHASES
 from kneetune.sim.clean import clean_cycle_violations
+from kneetune.sim.simulator import Simulator
 from kneetune.subjects.model import Subject
 
 FACTORS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 4.0, 5.0)

@@ -8,8 +8,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance
-from kneetune.sim.results import EvaluationMode, GaitVariation, WalkResult
+from kneetune.sim.results import EvaluationMode, WalkResult
 from kneetune.subjects.model import Subject
+from kneetune.subjects.variation import GaitVariation
 
 
 class Simulator(Protocol):
