@@ -3,14 +3,16 @@
 A package refactor must leave behaviour bit-identical: record before the change,
 record again after each step, and compare (provenance fields left out)::
 
-    python scripts/behaviour_snapshot.py record OUT_DIR
+    python scripts/behaviour_snapshot.py record OUT_DIR [NAME...]
     python scripts/behaviour_snapshot.py compare BASE_DIR NEW_DIR
 
 The command set: ``tune`` for every registered tuner, 3 trials on both presets;
 ``track`` level; ``reproduce fpi-table3 --trials 2``; ``data collect``; ``pretrain``
 newton and pice; ``leg run --virtual``.  Each command's stdout (``--json``) is kept
 as ``<name>.json`` and its output directory as ``<name>/``.  Runs are short (few
-cycles) and seeded, so the recording takes minutes.
+cycles) and seeded, so the recording takes minutes.  ``leg run --virtual`` needs the
+opensourceleg SDK: it runs under ``$LEG_PYTHON`` (default: this interpreter), e.g.
+``LEG_PYTHON=.venv-osl/bin/python``.  Names after OUT_DIR record only those commands.
 """
 
 from __future__ import annotations
@@ -56,17 +58,19 @@ def commands(out: Path) -> list[tuple[str, list[str]]]:
     return cmds
 
 
-def record(out: Path) -> int:
+def record(out: Path, only: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
-    exe = [sys.executable, "-m", "kneetune.cli.main"]
     failed = 0
     for name, args in commands(out):
-        proc = subprocess.run(exe + args, capture_output=True, text=True, env=os.environ.copy(), check=False)
+        if only and name not in only:
+            continue
+        python = os.environ.get("LEG_PYTHON", sys.executable) if name.startswith("leg-") else sys.executable
+        proc = subprocess.run([python, "-m", "kneetune.cli.main", *args], capture_output=True, text=True, env=os.environ.copy(), check=False)
         (out / f"{name}.json").write_text(proc.stdout)
         (out / f"{name}.rc").write_text(f"{proc.returncode}\n{proc.stderr[-4000:]}")
         print(f"{name}: exit {proc.returncode}", flush=True)
         failed += proc.returncode != 0
-    return 0
+    return 1 if failed else 0
 
 
 def _strip(value: Any) -> Any:
@@ -118,8 +122,8 @@ def compare(base: Path, new: Path) -> int:
 
 
 def main() -> int:
-    if len(sys.argv) == 3 and sys.argv[1] == "record":
-        return record(Path(sys.argv[2]))
+    if len(sys.argv) >= 3 and sys.argv[1] == "record":
+        return record(Path(sys.argv[2]), sys.argv[3:])
     if len(sys.argv) == 4 and sys.argv[1] == "compare":
         return compare(Path(sys.argv[2]), Path(sys.argv[3]))
     print(__doc__)
