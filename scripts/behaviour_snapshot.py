@@ -65,7 +65,8 @@ def record(out: Path, only: list[str]) -> int:
         if only and name not in only:
             continue
         python = os.environ.get("LEG_PYTHON", sys.executable) if name.startswith("leg-") else sys.executable
-        proc = subprocess.run([python, "-m", "kneetune.cli.main", *args], capture_output=True, text=True, env=os.environ.copy(), check=False)
+        proc = subprocess.run([python, "-m", "kneetune.cli.main", *args], capture_output=True, text=True,
+                              env=os.environ.copy(), check=False)
         (out / f"{name}.json").write_text(proc.stdout)
         (out / f"{name}.rc").write_text(f"{proc.returncode}\n{proc.stderr[-4000:]}")
         print(f"{name}: exit {proc.returncode}", flush=True)

@@ -18,9 +18,9 @@ from typing import Any
 
 from kneetune.sim.continuous import ContinuousSimulator, make_continuous_simulator
 from kneetune.subjects import Subject
+from kneetune.task.tracking import TrackingConfig
 from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
 from kneetune.tuning.track_run import run_tracking
-from kneetune.tuning.tracking import TrackingConfig
 
 
 def with_damping(ratio: float, subject: Subject, **kw: Any) -> ContinuousSimulator:

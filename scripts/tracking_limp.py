@@ -34,7 +34,7 @@ from kneetune.sim.continuous import concat_traces, make_continuous_simulator
 from kneetune.sim.registry import make_physics
 from kneetune.sim.runner import HISTORY_TICKS, run_episode
 from kneetune.subjects import Subject, make_subject
-from kneetune.tuning.problem import ActionStep
+from kneetune.task.problem import ActionStep
 
 SAFETY_PEAK = np.array([0.184, 0.131, 0.157, 0.105])
 SAFETY_DURATION = 0.12

@@ -77,7 +77,7 @@ def test_restoring_sign():
 
 
 def test_target_file(tmp_path):
-    from kneetune.tuning.targets import load_target_toml
+    from kneetune.task.targets import load_target_toml
 
     p = tmp_path / "target.toml"
     tables = (f"[{ph.name}]\npeak_deg = {10.0 * (i + 1)}\nduration_s = 0.25\n" for i, ph in enumerate(Phase))

@@ -147,7 +147,7 @@ def test_a_pace_change_needs_a_canonical_variation(mujoco: None) -> None:
 
 
 def test_walking_at_another_pace_changes_the_cycle_as_the_hips_do(mujoco: None) -> None:
-    from kneetune.tuning.tracking import pace_variation
+    from kneetune.task.tracking import pace_variation
 
     s = make_subject("tutorial")
     sim = make_continuous_simulator("mujoco", s)
@@ -163,9 +163,9 @@ def test_a_tracking_run_on_the_preset_contact_walks_the_presets_walker_and_by_de
         mujoco: None) -> None:
     from functools import partial
 
+    from kneetune.task.tracking import TrackingConfig
     from kneetune.tuning.config import ExperimentConfig, with_overrides
     from kneetune.tuning.track_run import build_context
-    from kneetune.tuning.tracking import TrackingConfig
 
     factory = partial(make_continuous_simulator, "mujoco")
     for name in ("tutorial", "adult"):
@@ -177,7 +177,7 @@ def test_a_tracking_run_on_the_preset_contact_walks_the_presets_walker_and_by_de
 
 
 def test_the_terrain_pool_can_keep_only_members_whose_intact_profile_repeats(mujoco: None) -> None:
-    from kneetune.tuning.tracking import TrackingConfig, draw_pool
+    from kneetune.task.tracking import TrackingConfig, draw_pool
 
     s = make_subject("adult").with_contact("tracking")  # some intact impedances walk an irregular gait here
     sim = make_continuous_simulator("mujoco", s)

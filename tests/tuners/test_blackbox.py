@@ -7,12 +7,12 @@ import pytest
 
 from kneetune.impedance import Impedance
 from kneetune.subjects import make_subject
+from kneetune.task.cost import StageCost
+from kneetune.task.problem import TuningProblem
+from kneetune.task.targets import Target
 from kneetune.tuners import registry
 from kneetune.tuners.blackbox import BlackBoxTuner, search_box
 from kneetune.tuners.registry import BuildContext
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.targets import Target
 
 
 def _problem() -> TuningProblem:

@@ -101,12 +101,12 @@ def _built_floors(tmp_path: Path, toml: str) -> tuple[object, object]:
     import numpy as np
 
     from kneetune.subjects import make_subject
+    from kneetune.task.cost import StageCost
+    from kneetune.task.problem import TuningProblem
+    from kneetune.task.targets import Target
     from kneetune.tuners import registry
     from kneetune.tuners.registry import BuildContext
     from kneetune.tuning.config import load_config
-    from kneetune.tuning.cost import StageCost
-    from kneetune.tuning.problem import TuningProblem
-    from kneetune.tuning.targets import Target
 
     path = tmp_path / "c.toml"
     path.write_text(toml)

@@ -8,7 +8,7 @@ gain, on ``x+ = x + B u + w`` run as the protocol runs it (see
 docs make.
 
 ``B`` are the own-phase Jacobians of the MuJoCo walkers at their nominal
-impedance (``kneetune.tuning.oracle.measure_jacobians``, commit 3dd4db9), in
+impedance (``kneetune.tuners.oracle.measure_jacobians``, commit 3dd4db9), in
 two unit systems:
 
 * ``range``: today's scaled units, step 5 % of the admissible range width,

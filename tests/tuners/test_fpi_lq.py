@@ -6,7 +6,7 @@ Two problems:
   policy iteration, with every Table I setting);
 * the walker's per-phase integrator ``x+ = x + B_m u + w``: ``B_m`` are the
   own-phase Jacobians of the four phases of the tutorial walker on MuJoCo
-  (``kneetune.tuning.oracle.measure_jacobians``, central differences of +-2
+  (``kneetune.tuners.oracle.measure_jacobians``, central differences of +-2
   maximum steps at the nominal impedance, scaled units), ``w`` a small process
   noise, the FPI paper's stage cost, and a trial run as the protocol runs it
   (one initial state, reset to it when the state leaves the safety box,
@@ -103,7 +103,7 @@ def test_supplemental_value_from_lq_q_function() -> None:
 
 # Own-phase blocks d x_m / d u_m of the tutorial walker (MuJoCo, nominal impedance,
 # the oracle's measurement at commit 3dd4db9; rows: peak, duration; columns: K, B,
-# theta_e; scaled units of kneetune.tuning.problem, step 5 % of the range width).
+# theta_e; scaled units of kneetune.task.problem, step 5 % of the range width).
 WALKER_B = {
     "STF": np.array([[-0.0354, -0.0224, 0.0389], [-0.1116, -0.0372, 0.1116]]),
     "STE": np.array([[-0.0526, 0.1205, 0.1681], [0.0389, 0.0, -0.0584]]),

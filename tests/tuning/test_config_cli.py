@@ -59,7 +59,7 @@ def test_experiment_writes_records_and_resumes(tmp_path: Path) -> None:
     assert (tmp_path / "trials" / "trial_0000.parquet").stat().st_mtime_ns == mtime
     assert s2 == s1
     # a different config in the same directory is refused
-    from kneetune.tuning.problem import ActionStep
+    from kneetune.task.problem import ActionStep
 
     with pytest.raises(ValueError, match="different config"):
         run_experiment(_cfg(step=ActionStep(fraction=0.03)), tmp_path, fake_factory)

@@ -16,13 +16,13 @@ from typing import Any
 import pytest
 
 from kneetune.sim.variability import HumanVariability
+from kneetune.task.initial import InitialConfig
+from kneetune.task.problem import ActionStep, Bounds
+from kneetune.task.protocol import ProtocolConfig
 from kneetune.tuners.dhdp import DHDPConfig
 from kneetune.tuners.fpi import FPIConfig
+from kneetune.tuners.oracle import OracleConfig
 from kneetune.tuning.config import ExperimentConfig, MeasurementConfig
-from kneetune.tuning.initial import InitialConfig
-from kneetune.tuning.oracle import OracleConfig
-from kneetune.tuning.problem import ActionStep, Bounds
-from kneetune.tuning.protocol import ProtocolConfig
 
 CONFIGS = (FPIConfig, DHDPConfig, OracleConfig, ProtocolConfig, Bounds, ActionStep, InitialConfig,
            MeasurementConfig, HumanVariability, ExperimentConfig)

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from kneetune.impedance import Impedance
+from kneetune.task.env import TuningEnv
+from kneetune.task.initial import InitialConfig, draw_initial
+from kneetune.task.noise import noise_preset
+from kneetune.task.problem import Bounds, TuningProblem
+from kneetune.task.protocol import EVENT_FALL, EVENT_SAFETY, ProtocolConfig, run_trial
+from kneetune.task.targets import reachable_target
 from kneetune.tuners.base import PerPhaseTuner
-from kneetune.tuning.env import TuningEnv
-from kneetune.tuning.initial import InitialConfig, draw_initial
-from kneetune.tuning.noise import noise_preset
-from kneetune.tuning.problem import Bounds, TuningProblem
-from kneetune.tuning.protocol import EVENT_FALL, EVENT_SAFETY, ProtocolConfig, run_trial
-from kneetune.tuning.targets import reachable_target
 from tests.tuning.fakes import FakeSimulator
 
 
@@ -341,7 +341,7 @@ def test_duration_errors_are_fractions_of_the_cycle_by_default() -> None:
 
 
 def test_oracle_reference_tunes_the_fake_walker() -> None:
-    from kneetune.tuning.oracle import measure_jacobians, oracle_tuner
+    from kneetune.tuners.oracle import measure_jacobians, oracle_tuner
 
     sim, problem = _setup()
     jac = measure_jacobians(sim, problem)

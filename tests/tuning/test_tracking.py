@@ -11,14 +11,11 @@ import pytest
 
 from kneetune.impedance import Impedance
 from kneetune.subjects.variation import NOMINAL_GAIT
-from kneetune.tuning.config import ExperimentConfig, with_overrides
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.env import TuningEnv
-from kneetune.tuning.oracle import measure_jacobians, oracle_tuner
-from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.protocol import ProtocolConfig, run_trial
-from kneetune.tuning.track_run import run_tracking, select_policies
-from kneetune.tuning.tracking import (
+from kneetune.task.cost import StageCost
+from kneetune.task.env import TuningEnv
+from kneetune.task.problem import TuningProblem
+from kneetune.task.protocol import ProtocolConfig, run_trial
+from kneetune.task.tracking import (
     PACE_TEST,
     PACE_TRAIN,
     ScenarioTask,
@@ -26,6 +23,9 @@ from kneetune.tuning.tracking import (
     intact_target,
     pace_variation,
 )
+from kneetune.tuners.oracle import measure_jacobians, oracle_tuner
+from kneetune.tuning.config import ExperimentConfig, with_overrides
+from kneetune.tuning.track_run import run_tracking, select_policies
 from tests.tuning.fakes import FakeSimulator
 from tests.tuning.tracking_fakes import FakeTrackingWalker, fake_tracking_factory
 
@@ -172,7 +172,7 @@ def test_regulation_records_carry_no_target_columns() -> None:
     sim = FakeSimulator()
     s = sim.subject
     res = sim.walk(s.nominal_impedance)
-    from kneetune.tuning.targets import Target
+    from kneetune.task.targets import Target
 
     problem = TuningProblem(Target.from_features(res.cycles[0].prosthetic, "fake"), s.impedance_range)
     env = TuningEnv(sim, problem, ProtocolConfig(max_cycles=3))
@@ -304,7 +304,7 @@ def test_a_saved_policy_restores_the_same_weights(tuner: str, tmp_path: Path) ->
 
 
 def test_rms_errors_use_the_first_and_the_last_window() -> None:
-    from kneetune.tuning.protocol import TrialRecord
+    from kneetune.task.protocol import TrialRecord
     from kneetune.tuning.track_run import rms_errors
 
     rec = TrialRecord()

@@ -109,10 +109,10 @@ def track(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """Track the intact knee (dHDP paper): N trials of a tuner in a scenario, continuous walking."""
+    from kneetune.task.tracking import TrackingConfig
     from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
     from kneetune.tuning.track_plot import plot_tracking_trial
     from kneetune.tuning.track_run import run_tracking
-    from kneetune.tuning.tracking import TrackingConfig
 
     output_file(plot, "--plot")
     output_dir(out, "--out", files=("config.json", "scenario.json", "initial.json", "summary.json"))

@@ -32,9 +32,9 @@ from kneetune.cli.common import (
     user_errors,
 )
 from kneetune.sim.registry import BackendName
+from kneetune.task.protocol import ProtocolConfig
 from kneetune.tuners import registry
 from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS, ExperimentConfig
-from kneetune.tuning.protocol import ProtocolConfig
 
 #: the CLI's choice lists; each equals the library's (tests/cli/test_choices.py)
 NoiseName = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10", "human"]  # tuning.noise.NOISE_PRESETS

@@ -11,8 +11,8 @@ a reference (FPI, dHDP, and whatever joins the registry):
   subject's nominal impedance walked continuously on a direct leg with the
   same settings (a steady cycle; the limiter's ramp and the device's
   quantisation are part of the leg), unless the config names a target file;
-* the trial is :func:`kneetune.tuning.protocol.run_trial` over a
-  :class:`~kneetune.tuning.env.TuningEnv` whose simulator is the leg's
+* the trial is :func:`kneetune.task.protocol.run_trial` over a
+  :class:`~kneetune.task.env.TuningEnv` whose simulator is the leg's
   :class:`~kneetune.hardware.walker.LegWalker`.
 """
 
@@ -28,17 +28,17 @@ from kneetune.hardware.direct import LegSettings, direct_walker
 from kneetune.hardware.walker import LegStopped, LegWalker
 from kneetune.impedance import Impedance
 from kneetune.subjects.model import Subject
+from kneetune.task.cost import StageCost
+from kneetune.task.env import TuningEnv
+from kneetune.task.noise import noise_preset
+from kneetune.task.problem import TuningProblem
+from kneetune.task.protocol import TrialRecord, run_trial
+from kneetune.task.targets import Target, load_target_toml
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
 from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.env import TuningEnv
 from kneetune.tuning.experiment import build_problem, build_subject, draw_initial_table, trial_streams
-from kneetune.tuning.noise import noise_preset
-from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.protocol import TrialRecord, run_trial
 from kneetune.tuning.results import trial_summary
-from kneetune.tuning.targets import Target, load_target_toml
 
 
 def leg_tuners() -> tuple[str, ...]:

@@ -40,7 +40,7 @@ class Simulator(Protocol):
 class RendersImpedance(Protocol):
     """A simulator whose device renders the commanded impedance only approximately (a leg).
 
-    :class:`~kneetune.tuning.env.TuningEnv` records what it reports beside
+    :class:`~kneetune.task.env.TuningEnv` records what it reports beside
     the impedance the tuner commanded (``TrialRecord.rendered_impedance``).
     """
 

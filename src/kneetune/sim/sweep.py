@@ -5,7 +5,7 @@ parameter (phase, K / B / theta_e), evenly spaced over ``+- half_width``
 maximum steps around the subject's nominal value, all other parameters
 nominal.  The maximum step of a parameter is ``step_fraction`` (5 %) of its
 admissible range width, the unit of the tuning problem's scaled action
-(``kneetune.tuning.problem.TuningProblem.max_step`` at its default).
+(``kneetune.task.problem.TuningProblem.max_step`` at its default).
 
 Smoothness figures per phase: the largest jump between neighbouring points
 (of the peak in degrees, of a duration in ms) and the RMS of the second

@@ -102,7 +102,7 @@ from kneetune.tuners.registry import BuildContext, TunerSpec
 from kneetune.validate import check_flag, check_integer, check_number
 
 if TYPE_CHECKING:
-    from kneetune.tuning.cost import StageCost
+    from kneetune.task.cost import StageCost
 
 Array = NDArray[np.float64]
 

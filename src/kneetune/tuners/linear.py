@@ -2,7 +2,7 @@
 
 Used as the *oracle* reference of the tuning benchmark: with ``G`` the LQR
 gain of the phase's own linearised dynamics ``x_{k+1} = x_k + B_m u_k``
-(``B_m`` measured by finite differences, :mod:`kneetune.tuning.oracle`) and
+(``B_m`` measured by finite differences, :mod:`kneetune.tuners.oracle`) and
 the tuners' stage cost, it is the best policy of FPI's policy class (eq. (28))
 for four decoupled phases.  It shows what the per-phase structure allows on a
 subject, separately from what a learner manages to learn.

@@ -616,7 +616,7 @@ def pice_experiment(base: Any) -> Any:
     safety +-12 deg on the peaks (24 % of the cycle on the durations: the paper sets none)."""
     import dataclasses
 
-    from kneetune.tuning.problem import Bounds
+    from kneetune.task.problem import Bounds
 
     d12 = round(math.radians(12.0), 5)
     return dataclasses.replace(

@@ -31,8 +31,8 @@ from kneetune.tuners.base import Tuner
 if TYPE_CHECKING:
     from kneetune.impedance import Impedance
     from kneetune.sim.simulator import Simulator
-    from kneetune.tuning.cost import StageCost
-    from kneetune.tuning.problem import TuningProblem
+    from kneetune.task.cost import StageCost
+    from kneetune.task.problem import TuningProblem
 
 C = TypeVar("C")
 
@@ -130,7 +130,7 @@ class TunerSpec(Generic[C]):
 ENTRY_POINTS: dict[str, str] = {
     "fpi": "kneetune.tuners.fpi:SPEC",
     "dhdp": "kneetune.tuners.dhdp:SPEC",
-    "oracle": "kneetune.tuning.oracle:SPEC",
+    "oracle": "kneetune.tuners.oracle:SPEC",
     "pice": "kneetune.tuners.pice:SPEC",
     "gpi": "kneetune.tuners.gpi:SPEC",
     "nfqca": "kneetune.tuners.nfqca:SPEC",

@@ -21,14 +21,14 @@ import numpy as np
 
 from kneetune.report.benchmarks_md import section_preamble, update_section
 from kneetune.subjects import make_subject
+from kneetune.task.cost import StageCost
+from kneetune.task.problem import TuningProblem
+from kneetune.task.targets import Target
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext, TunerSpec
 from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.cost import StageCost
 from kneetune.tuning.experiment import ProgressReport, RunInterrupted, SimulatorFactory
-from kneetune.tuning.problem import TuningProblem
 from kneetune.tuning.reproduce import check_table, markdown, offset_progress, run_table, table_finished
-from kneetune.tuning.targets import Target
 
 
 @dataclass(frozen=True)

@@ -4,10 +4,10 @@ Unknown keys are refused (ValueError naming the key and the allowed ones);
 values are type-checked against the field annotations.  Top-level keys are
 the fields of :class:`ExperimentConfig`; the nested tables ``[measurement]``,
 ``[step]``, ``[initial]``, ``[protocol]``, ``[bounds]`` and ``[human]`` are
-:class:`MeasurementConfig`, :class:`~kneetune.tuning.problem.ActionStep`,
-:class:`~kneetune.tuning.initial.InitialConfig`,
-:class:`~kneetune.tuning.protocol.ProtocolConfig`,
-:class:`~kneetune.tuning.problem.Bounds` and
+:class:`MeasurementConfig`, :class:`~kneetune.task.problem.ActionStep`,
+:class:`~kneetune.task.initial.InitialConfig`,
+:class:`~kneetune.task.protocol.ProtocolConfig`,
+:class:`~kneetune.task.problem.Bounds` and
 :class:`~kneetune.sim.variability.HumanVariability`; a table named after a
 registered tuner (``[fpi]``, ``[dhdp]``, ...) holds that tuner's config
 (:mod:`kneetune.tuners.registry`).  See ``configs/tuning/``.
@@ -29,12 +29,12 @@ from kneetune.fileio import read_toml
 from kneetune.sim.variability import HumanVariability
 from kneetune.subjects import SUBJECT_NAMES
 from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.task.cost import StageCost
+from kneetune.task.initial import InitialConfig
+from kneetune.task.noise import NOISE_PRESETS
+from kneetune.task.problem import ActionStep, Bounds
+from kneetune.task.protocol import ProtocolConfig
 from kneetune.tuners import registry
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.initial import InitialConfig
-from kneetune.tuning.noise import NOISE_PRESETS
-from kneetune.tuning.problem import ActionStep, Bounds
-from kneetune.tuning.protocol import ProtocolConfig
 from kneetune.validate import check_integer, check_number
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")

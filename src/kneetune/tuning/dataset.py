@@ -172,10 +172,11 @@ def collect(
     """Walk ``updates`` impedance updates of ``behavior`` (``random`` or a registered tuner) on
     ``cfg``'s subject and protocol, trial after trial (each from the run's initial table of
     ``cfg.seed``), and return the samples as a dataset table (nothing is written)."""
+    from kneetune.task.env import TuningEnv
+    from kneetune.task.noise import noise_preset
     from kneetune.tuners import registry
     from kneetune.tuners.registry import BuildContext
     from kneetune.tuning.config import to_dict
-    from kneetune.tuning.env import TuningEnv
     from kneetune.tuning.experiment import (
         build_problem,
         build_simulator,
@@ -183,7 +184,6 @@ def collect(
         protocol_dict,
         trial_streams,
     )
-    from kneetune.tuning.noise import noise_preset
 
     if isinstance(updates, bool) or not isinstance(updates, int) or not 1 <= updates <= 1_000_000:
         raise ValueError(f"--updates {updates!r} must be an integer in [1, 1000000]")

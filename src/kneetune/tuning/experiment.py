@@ -53,15 +53,16 @@ from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
 from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
+from kneetune.task.cost import StageCost
+from kneetune.task.env import TuningEnv
+from kneetune.task.initial import InitialDraw, initial_table
+from kneetune.task.noise import noise_preset
+from kneetune.task.problem import TuningProblem
+from kneetune.task.protocol import ProgressCallback, TrialRecord, run_trial
+from kneetune.task.targets import Target, load_target_toml, reachable_target
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
 from kneetune.tuning.config import ExperimentConfig, to_dict
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.env import TuningEnv
-from kneetune.tuning.initial import InitialDraw, initial_table
-from kneetune.tuning.noise import noise_preset
-from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.protocol import ProgressCallback, TrialRecord, run_trial
 from kneetune.tuning.results import (
     read_trial_summary,
     run_summary,
@@ -70,7 +71,6 @@ from kneetune.tuning.results import (
     write_summary,
     write_trial,
 )
-from kneetune.tuning.targets import Target, load_target_toml, reachable_target
 
 SimulatorFactory = Callable[..., Simulator]
 """``factory(subject, start=...) -> Simulator`` (a picklable callable)."""

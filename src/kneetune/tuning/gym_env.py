@@ -1,6 +1,6 @@
 """The tuning trial as a Gymnasium environment: ``kneetune/ImpedanceTuning-v0``.
 
-A thin wrapper of :class:`~kneetune.tuning.env.TuningEnv` (registered with
+A thin wrapper of :class:`~kneetune.task.env.TuningEnv` (registered with
 Gymnasium when :mod:`kneetune` is imported and Gymnasium is installed):
 
 * observation: the 8 scaled states (STF, STE, SWF, SWE x peak, duration),
@@ -35,11 +35,11 @@ from numpy.typing import NDArray
 from kneetune._gym_registration import ENV_ID
 from kneetune.impedance import Impedance
 from kneetune.sim.simulator import Simulator
+from kneetune.task.env import TuningEnv
+from kneetune.task.initial import draw_initial
+from kneetune.task.noise import noise_preset
 from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.env import TuningEnv
 from kneetune.tuning.experiment import build_problem, build_simulator
-from kneetune.tuning.initial import draw_initial
-from kneetune.tuning.noise import noise_preset
 
 __all__ = ["ENV_ID", "OBS_LIMIT", "ImpedanceTuningEnv"]
 

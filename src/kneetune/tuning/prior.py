@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from kneetune.report.atomic import write_text_atomic
 from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.task.protocol import TrialRecord
 from kneetune.tuners.newton import N_U, N_Z, ModelPrior, NewtonConfig, Structure, group_params
 from kneetune.tuners.registry import PretrainRequest
 from kneetune.tuning.config import ExperimentConfig
@@ -51,7 +52,6 @@ from kneetune.tuning.experiment import (
     draw_initial_table,
     run_one,
 )
-from kneetune.tuning.protocol import TrialRecord
 
 Array = NDArray[np.float64]
 

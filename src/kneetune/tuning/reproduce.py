@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from kneetune.report.atomic import check_output_dir, write_atomic, write_text_atomic
+from kneetune.task.noise import NOISE_PRESETS
 from kneetune.tuners import registry
 from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.experiment import (
@@ -47,7 +48,6 @@ from kneetune.tuning.experiment import (
     finished_trials,
     run_experiment,
 )
-from kneetune.tuning.noise import NOISE_PRESETS
 from kneetune.tuning.stats import mean_interval, wilson_interval
 
 NOISE_LABELS = {

@@ -36,8 +36,8 @@ import pyarrow.parquet as pq
 from kneetune.fileio import json_safe, read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
-from kneetune.tuning.protocol import ProtocolConfig, TrialRecord
-from kneetune.tuning.success import criteria_cycles
+from kneetune.task.protocol import ProtocolConfig, TrialRecord
+from kneetune.task.success import criteria_cycles
 
 
 def trial_stem(index: int) -> str:

@@ -174,10 +174,10 @@ def load_policy(path: str | Path) -> Any:
 def evaluate(policy_file: str | Path, cfg: ExperimentConfig, factory: SimulatorFactory,
              out_dir: str | Path | None = None) -> dict[str, Any]:
     """Tune ``cfg.trials`` new trials with the trained policy; the summary of ``kneetune tune``."""
-    from kneetune.tuning.env import TuningEnv
+    from kneetune.task.env import TuningEnv
+    from kneetune.task.noise import noise_preset
+    from kneetune.task.protocol import run_trial
     from kneetune.tuning.experiment import build_problem, build_simulator, draw_initial_table, trial_streams
-    from kneetune.tuning.noise import noise_preset
-    from kneetune.tuning.protocol import run_trial
     from kneetune.tuning.results import run_summary, trial_summary, write_summary
 
     model = load_policy(policy_file)

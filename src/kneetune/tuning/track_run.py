@@ -2,7 +2,7 @@
 
 Like :mod:`kneetune.tuning.experiment` (same config, registry, trial loop,
 records and atomic writes), with the tracking pieces of
-:mod:`kneetune.tuning.tracking`: a continuous walker, a per-cycle target, the
+:mod:`kneetune.task.tracking`: a continuous walker, a per-cycle target, the
 scenario's task.
 
 * Trial ``i`` of stage ``s`` of a run with seed ``r`` draws everything from
@@ -47,19 +47,13 @@ from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
 from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
-from kneetune.tuners import registry
-from kneetune.tuners.policy import POLICY_ARTEFACT
-from kneetune.tuners.registry import BuildContext
-from kneetune.tuning.config import ExperimentConfig, to_dict
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.env import TuningEnv
-from kneetune.tuning.experiment import protocol_dict, record_initial_table
-from kneetune.tuning.initial import InitialDraw
-from kneetune.tuning.noise import noise_preset
-from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.protocol import TrialRecord, run_trial
-from kneetune.tuning.results import read_trial_summary, trial_stem, trial_summary, write_trial
-from kneetune.tuning.tracking import (
+from kneetune.task.cost import StageCost
+from kneetune.task.env import TuningEnv
+from kneetune.task.initial import InitialDraw
+from kneetune.task.noise import noise_preset
+from kneetune.task.problem import TuningProblem
+from kneetune.task.protocol import TrialRecord, run_trial
+from kneetune.task.tracking import (
     Scenario,
     ScenarioTask,
     Stage,
@@ -69,6 +63,12 @@ from kneetune.tuning.tracking import (
     intact_target,
     level_features,
 )
+from kneetune.tuners import registry
+from kneetune.tuners.policy import POLICY_ARTEFACT
+from kneetune.tuners.registry import BuildContext
+from kneetune.tuning.config import ExperimentConfig, to_dict
+from kneetune.tuning.experiment import protocol_dict, record_initial_table
+from kneetune.tuning.results import read_trial_summary, trial_stem, trial_summary, write_trial
 
 ContinuousFactory = Callable[..., ContinuousSimulator]
 """``factory(subject, episodic=...) -> ContinuousSimulator`` (a picklable callable)."""
@@ -392,7 +392,7 @@ def tracking_summary(cfg: ExperimentConfig, tracking: TrackingConfig, sim: Conti
 
 def _dummy_problem(cfg: ExperimentConfig) -> TuningProblem:
     """A problem good enough to validate a tuner's config before any simulation."""
-    from kneetune.tuning.targets import Target
+    from kneetune.task.targets import Target
 
     subject = make_subject(cfg.subject, mass_kg=cfg.mass_kg, height_m=cfg.height_m)
     tgt = Target((0.3, 0.05, 1.0, 0.05), (0.2, 0.35, 0.28, 0.28), source="validation")

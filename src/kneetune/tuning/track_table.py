@@ -30,13 +30,13 @@ from typing import Any
 
 from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
+from kneetune.task.tracking import Scenario, Stage, TrackingConfig
 from kneetune.tuners import registry
 from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.reproduce import pct, tag_trials
 from kneetune.tuning.stats import mean_interval, wilson_interval
 from kneetune.tuning.track_plot import plot_rms, plot_tracking_trial
 from kneetune.tuning.track_run import run_tracking
-from kneetune.tuning.tracking import Scenario, Stage, TrackingConfig
 
 TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
 
@@ -155,7 +155,7 @@ def run_track_table(
 
     ``on_progress(finished, total)`` counts finished trials against ``total`` (an estimate:
     the testing rows' size depends on the training rows' successes).  ``contact``: the walker's
-    (:attr:`~kneetune.tuning.tracking.TrackingConfig.contact`; the subject's tracking contact)."""
+    (:attr:`~kneetune.task.tracking.TrackingConfig.contact`; the subject's tracking contact)."""
     from kneetune.sim.continuous import make_continuous_simulator
 
     if table not in TRACK_TABLES:

@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance
 from kneetune.sim.simulator import Simulator
+from kneetune.task.problem import TuningProblem
 from kneetune.tuners.base import PerPhaseTuner
 from kneetune.tuners.linear import LinearFeedback, lqr_gain
 from kneetune.tuners.registry import BuildContext, TunerSpec
-from kneetune.tuning.problem import TuningProblem
 from kneetune.validate import check_number
 
 Array = NDArray[np.float64]

@@ -8,13 +8,13 @@ decisions (FPI Section V-A, dHDP Table I, the authors' programs):
    fresh episodic cycle by default, or a cycle on a real or virtual leg;
    with human variability each cycle walks its own gait variation) and the
    features are averaged;
-2. the scaled state ``x_k`` (:mod:`kneetune.tuning.problem`) plus sensor
+2. the scaled state ``x_k`` (:mod:`kneetune.task.problem`) plus sensor
    noise is what the tuner, the success test and the safety test see;
 3. **safety**: a fall resets all four phases to the trial's initial
    impedance ``I_0``; a phase outside its safety box resets that phase (or
-   all four, :class:`~kneetune.tuning.protocol.ProtocolConfig`); the reset
+   all four, :class:`~kneetune.task.protocol.ProtocolConfig`); the reset
    impedance is walked at once (the tuner acts on its state);
-4. **success** (:mod:`kneetune.tuning.success`) ends the trial
+4. **success** (:mod:`kneetune.task.success`) ends the trial
    (``terminated``); ``max_cycles`` gait cycles end it too (``truncated``).
 
 :meth:`TuningEnv.step` takes the tuner's scaled action ``u_k`` (4 x 3) for
@@ -47,9 +47,9 @@ from numpy.typing import NDArray
 from kneetune.features import GaitCycle, KneeFeatures
 from kneetune.impedance import Impedance
 from kneetune.sim.simulator import Simulator
-from kneetune.tuning.noise import NoiseModel, NoiseSpec
-from kneetune.tuning.problem import TuningProblem
-from kneetune.tuning.protocol import (
+from kneetune.task.noise import NoiseModel, NoiseSpec
+from kneetune.task.problem import TuningProblem
+from kneetune.task.protocol import (
     EVENT_FALL,
     EVENT_OK,
     EVENT_SAFETY,
@@ -59,8 +59,8 @@ from kneetune.tuning.protocol import (
     ResetRule,
     TrialRecord,
 )
-from kneetune.tuning.success import SuccessTracker
-from kneetune.tuning.targets import Target
+from kneetune.task.success import SuccessTracker
+from kneetune.task.targets import Target
 
 Array = NDArray[np.float64]
 Info = dict[str, Any]
@@ -70,7 +70,7 @@ _NAN4 = np.full(4, math.nan)
 
 class TargetTask(Protocol):
     """A target measured with every update, and a goal beyond one convergence
-    (the tracking scenarios of the dHDP paper, :mod:`kneetune.tuning.tracking`).
+    (the tracking scenarios of the dHDP paper, :mod:`kneetune.task.tracking`).
 
     Without a task the environment regulates towards ``problem.target``."""
 

@@ -1,6 +1,6 @@
 """Stage cost ``U(x, u) = x' R_x x + u' R_u u`` (FPI eq. (52), dHDP eq. (10)).
 
-``x`` and ``u`` are the scaled state and action of :mod:`kneetune.tuning.problem`.
+``x`` and ``u`` are the scaled state and action of :mod:`kneetune.task.problem`.
 The papers' matrices: ``R_x = diag(1, 1)``; ``R_u = diag(0.1, 0.2, 0.1)``
 (FPI, Section V-A) and ``diag(0.1, 0.1, 0.1)`` (dHDP, Section IV-B).
 """

@@ -32,7 +32,7 @@ import numpy as np
 from kneetune.features import KneeFeatures
 from kneetune.impedance import Impedance
 from kneetune.sim.simulator import Simulator
-from kneetune.tuning.problem import TuningProblem
+from kneetune.task.problem import TuningProblem
 from kneetune.validate import check_flag, check_integer, check_number
 
 

@@ -1,10 +1,10 @@
-"""The trial protocol's settings and record, and the trial loop over :class:`~kneetune.tuning.env.TuningEnv`.
+"""The trial protocol's settings and record, and the trial loop over :class:`~kneetune.task.env.TuningEnv`.
 
 By default the protocol is the authors' reading (``shared/reference/authors-protocol-facts.md``):
 
-* duration errors are fractions of the target gait cycle (:mod:`kneetune.tuning.problem`);
+* duration errors are fractions of the target gait cycle (:mod:`kneetune.task.problem`);
 * success is counted per phase, 8 of the last 10 updates inside the tolerance
-  (:mod:`kneetune.tuning.success`);
+  (:mod:`kneetune.task.success`);
 * a safety violation resets only the phases that violated to their initial
   impedance (a fall resets all four; a violation right after a partial reset
   resets all four, as in the authors' program);
@@ -32,12 +32,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance
-from kneetune.tuning.success import SuccessCriterion
+from kneetune.task.success import SuccessCriterion
 from kneetune.validate import check_flag, check_number
 
 if TYPE_CHECKING:
+    from kneetune.task.env import TuningEnv
     from kneetune.tuners.base import Tuner
-    from kneetune.tuning.env import TuningEnv
 
 Array = NDArray[np.float64]
 

@@ -11,10 +11,10 @@ profile features:
   gait later (:attr:`~kneetune.features.GaitCycle.intact`); the intact knee
   runs the FSM-IC with its own impedance, which the scenario sets.  The
   problem's scaling, bounds and success rule are the regulation problem's
-  (:mod:`kneetune.tuning.problem`: Table II read as the protocol reads it,
+  (:mod:`kneetune.task.problem`: Table II read as the protocol reads it,
   durations as fractions of the *intact* cycle; each phase converges at 8 of
   its last 10 updates, within 500 cycles).
-* **Scenarios** (:class:`ScenarioTask`, a :class:`~kneetune.tuning.env.TargetTask`):
+* **Scenarios** (:class:`ScenarioTask`, a :class:`~kneetune.task.env.TargetTask`):
 
   - ``level``: one fixed intact impedance; success = all four phases
     converged.
@@ -64,9 +64,9 @@ from kneetune.impedance import Impedance
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.subjects.model import CONTACT_VARIANTS
 from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
-from kneetune.tuning.initial import InitialConfig, InitialDraw, InitialRule, acceptable
-from kneetune.tuning.problem import Bounds, TuningProblem
-from kneetune.tuning.targets import Target
+from kneetune.task.initial import InitialConfig, InitialDraw, InitialRule, acceptable
+from kneetune.task.problem import Bounds, TuningProblem
+from kneetune.task.targets import Target
 
 Array = NDArray[np.float64]
 
@@ -227,7 +227,7 @@ class Tracking:
 
 class ScenarioTask:
     """The scenario of one trial: sets the walker's intact impedance and pace, gives each
-    update its target and decides success (:class:`~kneetune.tuning.env.TargetTask`)."""
+    update its target and decides success (:class:`~kneetune.task.env.TargetTask`)."""
 
     def __init__(
         self,
@@ -386,7 +386,7 @@ def draw_tracking_initial(
     durations: str = "transition",
 ) -> InitialDraw:
     """A feasible initial prosthetic impedance: the initial rule of the regulation problem
-    (:mod:`kneetune.tuning.initial`), judged against the intact knee's features of the first
+    (:mod:`kneetune.task.initial`), judged against the intact knee's features of the first
     cycle it walks after a restart (level intact impedance, the subject's pace)."""
     box = problem.impedance_range
     centre = sim.subject.nominal_impedance.to_array()

@@ -39,8 +39,8 @@ from numpy.typing import NDArray
 
 from kneetune.features import KneeFeatures
 from kneetune.impedance import Impedance, ImpedanceRange
-from kneetune.tuning.cost import StageCost
-from kneetune.tuning.targets import Target
+from kneetune.task.cost import StageCost
+from kneetune.task.targets import Target
 from kneetune.validate import check_number
 
 Array = NDArray[np.float64]
