@@ -23,9 +23,9 @@ import dataclasses
 import json
 import statistics
 
+from kneetune.experiment.config import ExperimentConfig, with_overrides
 from kneetune.hardware.direct import LegSettings
 from kneetune.hardware.trial import run_direct_leg_trial
-from kneetune.tuning.config import ExperimentConfig, with_overrides
 
 
 def main() -> None:

@@ -17,11 +17,11 @@ import json
 import statistics
 import time
 
+from kneetune.experiment.config import ExperimentConfig, with_overrides
+from kneetune.experiment.tune import build_problem, build_subject, draw_initial_table, run_one
 from kneetune.sim.continuous import make_continuous_simulator
 from kneetune.sim.registry import make_simulator
 from kneetune.task.targets import Target
-from kneetune.tuning.config import ExperimentConfig, with_overrides
-from kneetune.tuning.experiment import build_problem, build_subject, draw_initial_table, run_one
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--tuner", default="newton")

@@ -6,7 +6,7 @@ For each subject and each :class:`~kneetune.sim.results.EpisodeStart`: the
 12 x 8 Jacobian of the scaled state with respect to the scaled action at the
 nominal impedance (``kneetune.tuners.oracle.measure_jacobians``: central
 differences of +-2 maximum steps, 24 walks), with the tuning problem of
-``kneetune.tuning.experiment.build_problem`` (default config), and
+``kneetune.experiment.tune.build_problem`` (default config), and
 ``Jacobians.own_to_cross()``: the mean sum of |entries| of an own-phase block
 (2 x 3) and of a cross-phase block.  Also the fraction of each phase's
 squared Jacobian row norm that comes from its own phase's parameters.
@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import argparse
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import build_problem
 from kneetune.sim.registry import make_simulator
 from kneetune.sim.results import EpisodeStart
 from kneetune.subjects import make_subject
 from kneetune.tuners.oracle import measure_jacobians
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import build_problem
 
 
 def main() -> None:

@@ -16,11 +16,11 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from kneetune.experiment.config import ExperimentConfig, load_config, with_overrides
+from kneetune.experiment.track import run_tracking
 from kneetune.sim.continuous import ContinuousSimulator, make_continuous_simulator
 from kneetune.subjects import Subject
 from kneetune.task.tracking import TrackingConfig
-from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
-from kneetune.tuning.track_run import run_tracking
 
 
 def with_damping(ratio: float, subject: Subject, **kw: Any) -> ContinuousSimulator:

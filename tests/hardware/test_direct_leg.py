@@ -89,8 +89,8 @@ def test_corrupt_or_out_of_range_commands_are_rejected(adult):
 
 
 def test_leg_trial_runs_the_protocol_with_two_cycles_per_update(adult):
+    from kneetune.experiment.config import ExperimentConfig
     from kneetune.hardware.trial import run_direct_leg_trial
-    from kneetune.tuning.config import ExperimentConfig
 
     cfg = ExperimentConfig(tuner="fpi", subject="adult", seed=0)
     cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=6))
@@ -105,15 +105,15 @@ def test_leg_trial_runs_the_protocol_with_two_cycles_per_update(adult):
     diff = np.abs(np.array(rec.rendered_impedance) - np.array(rec.impedance)).reshape(n, 4, 3)
     assert np.all(diff[..., 0] <= 0.3975 / 2 + 1e-9) and np.all(diff[..., 1] <= 0.00318 / 2 + 1e-9)
     assert np.any(diff[..., 0] > 0)
-    from kneetune.tuning.results import record_table
+    from kneetune.experiment.results import record_table
 
     table = record_table(0, out.summary["seed"], rec)
     assert table.column("K_rendered_STF").to_pylist() == [r[0] for r in rec.rendered_impedance]
 
 
 def test_noise_human_is_refused_on_a_leg():
+    from kneetune.experiment.config import ExperimentConfig
     from kneetune.hardware.trial import prepare_trial
-    from kneetune.tuning.config import ExperimentConfig
 
     with pytest.raises(ValueError, match="human"):
         prepare_trial(ExperimentConfig(noise="human", subject="adult"), 0, LegSettings())

@@ -10,9 +10,9 @@ import time
 import numpy as np
 import pytest
 
+from kneetune.experiment.config import ExperimentConfig
 from kneetune.hardware.direct import LegSettings
 from kneetune.hardware.plant import Fault, FaultSpec
-from kneetune.tuning.config import ExperimentConfig
 from tests.hardware.conftest import require_sdk
 
 

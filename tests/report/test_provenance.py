@@ -58,8 +58,8 @@ def test_commit_is_the_packages_not_the_current_folders(foreign_repo: tuple[Path
 def test_config_json_records_the_packages_commit(foreign_repo: tuple[Path, str], tmp_path: Path) -> None:
     from dataclasses import replace
 
-    from kneetune.tuning.config import ExperimentConfig
-    from kneetune.tuning.experiment import run_experiment
+    from kneetune.experiment.config import ExperimentConfig
+    from kneetune.experiment.tune import run_experiment
     from tests.tuning.fakes import fake_factory
 
     _, other = foreign_repo

@@ -163,9 +163,9 @@ def test_a_tracking_run_on_the_preset_contact_walks_the_presets_walker_and_by_de
         mujoco: None) -> None:
     from functools import partial
 
+    from kneetune.experiment.config import ExperimentConfig, with_overrides
+    from kneetune.experiment.track import build_context
     from kneetune.task.tracking import TrackingConfig
-    from kneetune.tuning.config import ExperimentConfig, with_overrides
-    from kneetune.tuning.track_run import build_context
 
     factory = partial(make_continuous_simulator, "mujoco")
     for name in ("tutorial", "adult"):
@@ -202,7 +202,7 @@ def test_reproduce_dhdp_table3_walks_the_tracking_walker(mujoco: None, tmp_path)
     import json
     from dataclasses import replace
 
-    from kneetune.tuning.config import ExperimentConfig
+    from kneetune.experiment.config import ExperimentConfig
     from kneetune.tuning.track_table import run_track_table
 
     base = ExperimentConfig(trials=1, seed=0)

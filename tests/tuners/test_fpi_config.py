@@ -100,13 +100,13 @@ def _built_floors(tmp_path: Path, toml: str) -> tuple[object, object]:
     """(the floor each learner uses, the floor the run's identity records) for a config file."""
     import numpy as np
 
+    from kneetune.experiment.config import load_config
     from kneetune.subjects import make_subject
     from kneetune.task.cost import StageCost
     from kneetune.task.problem import TuningProblem
     from kneetune.task.targets import Target
     from kneetune.tuners import registry
     from kneetune.tuners.registry import BuildContext
-    from kneetune.tuning.config import load_config
 
     path = tmp_path / "c.toml"
     path.write_text(toml)
@@ -144,7 +144,7 @@ def test_none_sets_no_floor(tmp_path: Path) -> None:
      ("[0.1, nan, 0.1]", "must be a finite number"), ("[0.1, 0.1]", "needs 3 values")],
 )
 def test_a_bad_floor_in_a_config_file_is_refused(tmp_path: Path, value: str, needle: str) -> None:
-    from kneetune.tuning.config import load_config
+    from kneetune.experiment.config import load_config
 
     path = tmp_path / "c.toml"
     path.write_text(f"[fpi]\ncurvature_floor = {value}\n")

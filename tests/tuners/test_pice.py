@@ -23,6 +23,7 @@ import pytest
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import minimize
 
+from kneetune.experiment.config import ExperimentConfig, load_config
 from kneetune.tuners.pice import (
     BASIS,
     PhaseUnits,
@@ -43,7 +44,6 @@ from kneetune.tuners.pice import (
     project_psd,
     sample_equation,
 )
-from kneetune.tuning.config import ExperimentConfig, load_config
 
 A = np.array([[0.95, 0.10], [0.0, 0.90]])
 B = np.array([[0.10, 0.0, 0.05], [0.0, 0.08, 0.02]])

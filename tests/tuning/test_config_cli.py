@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from kneetune.cli import tune as tune_cli
 from kneetune.cli.main import app
-from kneetune.tuning.config import ExperimentConfig, load_config
-from kneetune.tuning.experiment import run_experiment
+from kneetune.experiment.config import ExperimentConfig, load_config
+from kneetune.experiment.tune import run_experiment
 from tests.tuning.fakes import fake_factory
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "tuning"

@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from kneetune.experiment.config import ExperimentConfig, MeasurementConfig
 from kneetune.sim.variability import HumanVariability
 from kneetune.task.initial import InitialConfig
 from kneetune.task.problem import ActionStep, Bounds
@@ -22,7 +23,6 @@ from kneetune.task.protocol import ProtocolConfig
 from kneetune.tuners.dhdp import DHDPConfig
 from kneetune.tuners.fpi import FPIConfig
 from kneetune.tuners.oracle import OracleConfig
-from kneetune.tuning.config import ExperimentConfig, MeasurementConfig
 
 CONFIGS = (FPIConfig, DHDPConfig, OracleConfig, ProtocolConfig, Bounds, ActionStep, InitialConfig,
            MeasurementConfig, HumanVariability, ExperimentConfig)
@@ -65,7 +65,7 @@ def _strict(text: str) -> Any:
 
 
 def test_config_json_is_strict_json_and_a_nan_floor_is_refused_before_any_file(tmp_path: Path) -> None:
-    from kneetune.tuning.experiment import run_experiment
+    from kneetune.experiment.tune import run_experiment
     from tests.tuning.fakes import fake_factory
 
     cfg = ExperimentConfig(backend="fake", trials=1, seed=3)

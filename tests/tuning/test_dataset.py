@@ -14,10 +14,8 @@ from typer.testing import CliRunner
 
 from kneetune.cli import tune as tune_cli
 from kneetune.cli.main import app
-from kneetune.tuners.pice import PICEConfig, pice_experiment
-from kneetune.tuners.registry import PretrainRequest, get
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.dataset import (
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.dataset import (
     COLUMNS,
     DatasetError,
     collect,
@@ -27,7 +25,9 @@ from kneetune.tuning.dataset import (
     validate_table,
     write_dataset,
 )
-from kneetune.tuning.experiment import run_experiment
+from kneetune.experiment.tune import run_experiment
+from kneetune.tuners.pice import PICEConfig, pice_experiment
+from kneetune.tuners.registry import PretrainRequest, get
 from tests.tuning.fakes import fake_factory
 
 CFG = pice_experiment(ExperimentConfig(tuner="pice", trials=2))

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.prior import draw_population, fit_subject, held_out, population_prior, pretrain_prior
+from kneetune.experiment.tune import run_experiment
 from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuners.newton import ModelPrior, NewtonConfig, group_params
 from kneetune.tuners.registry import PretrainRequest
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import run_experiment
-from kneetune.tuning.prior import draw_population, fit_subject, held_out, population_prior, pretrain_prior
 
 from .fakes import fake_factory
 
@@ -38,7 +38,7 @@ def test_fit_subject_recovers_known_slopes_with_one_intercept_per_trial() -> Non
 def test_population_prior_mean_and_spread() -> None:
     params = group_params("causal")
     def fit(v: float):
-        from kneetune.tuning.prior import SubjectFit
+        from kneetune.experiment.prior import SubjectFit
 
         return SubjectFit([np.full((2, len(i)), v) for i in params], [np.zeros((len(i), len(i))) for i in params],
                           np.full(8, 0.01), 10)

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from kneetune.cli import tune as tune_cli
 from kneetune.cli.main import app
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import run_experiment
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import run_experiment
 from kneetune.tuning.reproduce import run_table
 from tests.tuning.fakes import fake_factory
 
@@ -91,7 +91,7 @@ def test_ray_executor_gives_the_process_pool_results(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_in_a_table_keeps_the_finished_trials_of_every_row_and_counts_them(tmp_path: Path) -> None:
-    from kneetune.tuning.experiment import RunInterrupted
+    from kneetune.experiment.tune import RunInterrupted
 
     seen: list[tuple[int, int]] = []
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from kneetune.experiment.config import ExperimentConfig
 from kneetune.subjects import make_subject
-from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.reproduce import TABLES, run_table
 from kneetune.tuning.reproduce_pice import TABLES as PICE_TABLES
 from kneetune.tuning.reproduce_pice import PacedFactory, _row_stats, pice_base

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kneetune.tuning.config import ExperimentConfig
+from kneetune.experiment.config import ExperimentConfig
 from kneetune.tuning.rl import RLConfig
 from tests.conftest import require_extra
 

@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import run_experiment
 from kneetune.subjects import Subject
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import run_experiment
 from tests.tuning.fakes import fake_factory
 
 

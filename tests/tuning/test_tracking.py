@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneetune.experiment.config import ExperimentConfig, with_overrides
+from kneetune.experiment.track import run_tracking, select_policies
 from kneetune.impedance import Impedance
 from kneetune.subjects.variation import NOMINAL_GAIT
 from kneetune.task.cost import StageCost
@@ -24,8 +26,6 @@ from kneetune.task.tracking import (
     pace_variation,
 )
 from kneetune.tuners.oracle import measure_jacobians, oracle_tuner
-from kneetune.tuning.config import ExperimentConfig, with_overrides
-from kneetune.tuning.track_run import run_tracking, select_policies
 from tests.tuning.fakes import FakeSimulator
 from tests.tuning.tracking_fakes import FakeTrackingWalker, fake_tracking_factory
 
@@ -167,7 +167,7 @@ def test_errors_are_measured_against_each_updates_intact_cycle() -> None:
 
 
 def test_regulation_records_carry_no_target_columns() -> None:
-    from kneetune.tuning.results import record_table
+    from kneetune.experiment.results import record_table
 
     sim = FakeSimulator()
     s = sim.subject
@@ -304,8 +304,8 @@ def test_a_saved_policy_restores_the_same_weights(tuner: str, tmp_path: Path) ->
 
 
 def test_rms_errors_use_the_first_and_the_last_window() -> None:
+    from kneetune.experiment.track import rms_errors
     from kneetune.task.protocol import TrialRecord
-    from kneetune.tuning.track_run import rms_errors
 
     rec = TrialRecord()
     rec.peak_error_rad = [np.full(4, math.nan), np.full(4, 0.1)] + [np.full(4, 0.01)] * 12

@@ -16,8 +16,8 @@ from tests.conftest import require_backend
 def test_fpi_trial_on_the_walker_lowers_the_error() -> None:
     require_backend("mujoco")
     from kneetune.cli.tune import simulator_factory
-    from kneetune.tuning.config import ExperimentConfig
-    from kneetune.tuning.experiment import build_problem, build_simulator, draw_initial_table, run_one
+    from kneetune.experiment.config import ExperimentConfig
+    from kneetune.experiment.tune import build_problem, build_simulator, draw_initial_table, run_one
 
     cfg = ExperimentConfig(tuner="fpi", subject="tutorial", backend="mujoco", seed=0, trials=1)
     cfg = replace(cfg, protocol=replace(cfg.protocol, max_cycles=250))

@@ -19,8 +19,8 @@ from kneetune.cli.common import (
     user_errors,
 )
 from kneetune.cli.tune import NOISE_HELP, NoiseName
+from kneetune.experiment.config import MAX_SEED
 from kneetune.sim.registry import BackendName
-from kneetune.tuning.config import MAX_SEED
 
 data_app = typer.Typer(help="Offline datasets of tuning transitions (Parquet): collect, validate.",
                        no_args_is_help=True)
@@ -54,11 +54,11 @@ def collect(
 ) -> None:
     """Walk N impedance updates of a behaviour policy in simulation and write the samples (x, u, g, x')."""
     from kneetune.cli.tune import simulator_factory
+    from kneetune.experiment.config import ExperimentConfig, load_config, with_overrides
+    from kneetune.experiment.dataset import collect as collect_samples
+    from kneetune.experiment.dataset import write_dataset
     from kneetune.tuners import registry
     from kneetune.tuners.pice import pice_experiment
-    from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
-    from kneetune.tuning.dataset import collect as collect_samples
-    from kneetune.tuning.dataset import write_dataset
 
     if behavior != "random" and behavior not in registry.names():
         fail(f"--behavior {behavior!r} is not random or one of {', '.join(registry.names())}")
@@ -92,7 +92,7 @@ def validate(
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Check a dataset's schema, units and values; a bad file gives one line naming the column and row (exit 2)."""
-    from kneetune.tuning.dataset import validate_dataset
+    from kneetune.experiment.dataset import validate_dataset
 
     with user_errors():
         info = validate_dataset(file)

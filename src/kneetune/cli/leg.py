@@ -20,7 +20,7 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
-from kneetune.tuning.config import MAX_SEED, MAX_TRIALS
+from kneetune.experiment.config import MAX_SEED, MAX_TRIALS
 
 EXIT_SIGINT = 130
 MAX_LEG_CYCLES = 10_000
@@ -66,10 +66,10 @@ def leg_run(
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Run a tuning trial through the whole hardware path: control, tuner and watchdog processes."""
+    from kneetune.experiment.config import ExperimentConfig
     from kneetune.hardware.direct import LegSettings
     from kneetune.hardware.plant import FaultSpec
     from kneetune.hardware.trial import leg_tuners
-    from kneetune.tuning.config import ExperimentConfig
 
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")

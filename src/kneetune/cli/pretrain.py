@@ -17,8 +17,8 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
+from kneetune.experiment.config import MAX_SEED
 from kneetune.sim.registry import BackendName
-from kneetune.tuning.config import MAX_SEED
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -40,9 +40,9 @@ def pretrain(
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Train a tuner before any online cycle (PICE's Algorithm 1 on offline data, a prior, ...)."""
+    from kneetune.experiment.config import ExperimentConfig, load_config
     from kneetune.tuners import registry
     from kneetune.tuners.registry import PretrainRequest
-    from kneetune.tuning.config import ExperimentConfig, load_config
 
     output_file(out, "--out")
     for path in data or ():

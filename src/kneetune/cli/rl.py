@@ -9,8 +9,8 @@ import typer
 
 from kneetune.cli.common import SUBJECT_HELP, SubjectName, fail, output_dir, output_file, print_json, user_errors
 from kneetune.cli.tune import NOISE_HELP, NoiseName
+from kneetune.experiment.config import MAX_SEED, MAX_TRIALS
 from kneetune.sim.registry import BackendName
-from kneetune.tuning.config import MAX_SEED, MAX_TRIALS
 
 AlgoName = Literal["sac", "ppo"]  # tuning.rl.RLConfig.algo
 
@@ -38,7 +38,7 @@ def rl_train(
 ) -> None:
     """Train SAC or PPO on many simulated tuning trials (each episode a fresh initial impedance)."""
     from kneetune.cli.tune import simulator_factory
-    from kneetune.tuning.config import ExperimentConfig
+    from kneetune.experiment.config import ExperimentConfig
     from kneetune.tuning.rl import RLConfig, _sb3, train
 
     output_file(out, "--out")
@@ -69,7 +69,7 @@ def rl_evaluate(
 ) -> None:
     """Tune new trials with a trained policy: success rate and tuning cycles, as kneetune tune reports them."""
     from kneetune.cli.tune import simulator_factory
-    from kneetune.tuning.config import ExperimentConfig, with_overrides
+    from kneetune.experiment.config import ExperimentConfig, with_overrides
     from kneetune.tuning.rl import evaluate
 
     if not policy.is_file():

@@ -19,8 +19,8 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
+from kneetune.experiment.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS
 from kneetune.sim.registry import BackendName
-from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS
 
 SCENARIO_HELP = "level: a fixed intact impedance; terrain: 5 random intact profiles, a switch every 20 cycles; pace."
 CONTACT_HELP = ("tracking: the subject's tracking contact (MuJoCo: a symmetric gait at equal impedance); "
@@ -109,10 +109,10 @@ def track(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """Track the intact knee (dHDP paper): N trials of a tuner in a scenario, continuous walking."""
+    from kneetune.experiment.config import ExperimentConfig, load_config, with_overrides
+    from kneetune.experiment.track import run_tracking
+    from kneetune.experiment.track_plot import plot_tracking_trial
     from kneetune.task.tracking import TrackingConfig
-    from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
-    from kneetune.tuning.track_plot import plot_tracking_trial
-    from kneetune.tuning.track_run import run_tracking
 
     output_file(plot, "--plot")
     output_dir(out, "--out", files=("config.json", "scenario.json", "initial.json", "summary.json"))

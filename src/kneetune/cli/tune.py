@@ -31,10 +31,10 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
+from kneetune.experiment.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS, ExperimentConfig
 from kneetune.sim.registry import BackendName
 from kneetune.task.protocol import ProtocolConfig
 from kneetune.tuners import registry
-from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS, ExperimentConfig
 
 #: the CLI's choice lists; each equals the library's (tests/cli/test_choices.py)
 NoiseName = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10", "human"]  # tuning.noise.NOISE_PRESETS
@@ -103,7 +103,7 @@ def _address(address: str | None, executor: str) -> None:
 @contextmanager
 def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
     """Ctrl-C during a run: one line saying what was kept and how to resume (exit 130)."""
-    from kneetune.tuning.experiment import RunInterrupted
+    from kneetune.experiment.tune import RunInterrupted
 
     try:
         yield
@@ -212,9 +212,9 @@ def tune(
 ) -> None:
     """Run N tuning trials of a registered tuner and summarise success rate and tuning time."""
     from kneetune.cli.progress import counting_bar, show_progress
-    from kneetune.tuning.config import load_config, with_overrides
-    from kneetune.tuning.experiment import check_experiment, run_experiment
-    from kneetune.tuning.trial_plot import plot_trial as draw_trial
+    from kneetune.experiment.config import load_config, with_overrides
+    from kneetune.experiment.trial_plot import plot_trial as draw_trial
+    from kneetune.experiment.tune import check_experiment, run_experiment
 
     _check_tuner(tuner)
     with user_errors():
@@ -319,7 +319,7 @@ def reproduce(
 ) -> None:
     """One paper table: every row with 95 % intervals and the paper's figures; Markdown, JSON and PNG."""
     from kneetune.cli.progress import counting_bar, show_progress
-    from kneetune.tuning.config import load_config, with_overrides
+    from kneetune.experiment.config import load_config, with_overrides
     from kneetune.tuning.reproduce import check_table, run_table
 
     with user_errors():
@@ -368,8 +368,9 @@ def demo(
     from rich.table import Table
 
     from kneetune.cli.progress import progress_bar, show_progress
-    from kneetune.phases import PHASE_NAMES
-    from kneetune.tuning.experiment import (
+    from kneetune.experiment.results import write_trial
+    from kneetune.experiment.trial_plot import plot_trial as draw_trial
+    from kneetune.experiment.tune import (
         build_problem,
         build_simulator,
         check_experiment,
@@ -377,8 +378,7 @@ def demo(
         prepare_output,
         run_one,
     )
-    from kneetune.tuning.results import write_trial
-    from kneetune.tuning.trial_plot import plot_trial as draw_trial
+    from kneetune.phases import PHASE_NAMES
 
     with user_errors():
         cfg = ExperimentConfig(tuner="fpi", subject=subject, backend=backend, seed=seed, trials=trial + 1)
@@ -482,8 +482,8 @@ def bench_tuning(
 ) -> None:
     """FPI Table III (every condition, every registered tuner) on tutorial and adult (BENCHMARKS.md 'tuning')."""
     from kneetune.cli.progress import counting_bar, show_progress
+    from kneetune.experiment.config import load_config, with_overrides
     from kneetune.tuning.bench import run_tuning_benchmark, tuning_benchmark_plan, write_tuning_section
-    from kneetune.tuning.config import load_config, with_overrides
     from kneetune.tuning.reproduce import check_table
 
     output_file(out, "--out", readable=True)
@@ -529,8 +529,8 @@ def bench_tuning_engines(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """The same tuning trials on MuJoCo and OpenSim, noise-free (BENCHMARKS.md 'tuning-engines')."""
+    from kneetune.experiment.tune import check_experiment
     from kneetune.tuning.bench import engine_tuning_plan, run_engine_tuning_check, write_engine_tuning_section
-    from kneetune.tuning.experiment import check_experiment
 
     _check_tuner(tuner)
     output_file(out, "--out", readable=True)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.config import ExperimentConfig
 from kneetune.hardware.direct import LegSettings
 from kneetune.hardware.plant import Fault, FaultSpec
 from kneetune.hardware.run import RunOptions, run_virtual_leg
@@ -32,7 +33,6 @@ from kneetune.hardware.session import start_virtual, timing
 from kneetune.hardware.shm import COL
 from kneetune.hardware.trial import prepare_trial, run_direct_leg_trial
 from kneetune.report.benchmarks_md import section_preamble, update_section
-from kneetune.tuning.config import ExperimentConfig
 
 
 def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -97,8 +97,8 @@ def fault_reactions(subject: str, at_s: float = 3.0, seed: int = 0) -> list[dict
 def tuning_comparison(subject: str, trials: int, *, max_cycles: int = 500, seed: int = 0,
                       processes: bool = True, tuner: str = "fpi") -> dict[str, Any]:
     """Success of ``tuner`` on the episodic simulation, the direct leg and the virtual leg, same trials."""
+    from kneetune.experiment.tune import build_problem, build_subject, draw_initial_table, run_one
     from kneetune.sim.registry import make_simulator
-    from kneetune.tuning.experiment import build_problem, build_subject, draw_initial_table, run_one
 
     cfg = ExperimentConfig(tuner=tuner, subject=subject, seed=seed, trials=trials)
     cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=max_cycles))

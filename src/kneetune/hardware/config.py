@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.config import from_mapping
 from kneetune.fileio import read_toml
 from kneetune.hardware.limits import CommandLimits
 from kneetune.hardware.supervisor import SupervisorConfig
-from kneetune.tuning.config import from_mapping
 
 
 @dataclass(frozen=True)

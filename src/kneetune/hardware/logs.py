@@ -11,7 +11,7 @@ column), ``kneetune.subject`` (JSON: name, body mass, height if known),
 ``kneetune.behavior`` (the tuner), ``kneetune.seed``, ``kneetune.source``
 (``virtual`` or ``osl``), ``kneetune.cmd_id`` and ``kneetune.fell``.  The
 per-update transitions (x, u, cost, x', impedance before and after) are in
-the trial's own record (:mod:`kneetune.tuning.results`).  Files are written
+the trial's own record (:mod:`kneetune.experiment.results`).  Files are written
 atomically; writing one cycle (about 330 rows, zstd) takes about a
 millisecond, far inside the two cycles between updates.
 """

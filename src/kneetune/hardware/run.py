@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.config import ExperimentConfig
 from kneetune.hardware.dephy import DephyUnits
 from kneetune.hardware.direct import LegSettings
 from kneetune.hardware.logs import CycleLogger
@@ -33,7 +34,6 @@ from kneetune.hardware.session import Session, start_virtual, state_name, timing
 from kneetune.hardware.shm import S_RT
 from kneetune.hardware.trial import prepare_trial, run_leg_trial
 from kneetune.hardware.walker import LegWalker, RenderedRecord
-from kneetune.tuning.config import ExperimentConfig
 
 
 class Interrupted(KeyboardInterrupt):

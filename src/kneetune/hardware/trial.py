@@ -1,6 +1,6 @@
 """The one module that drives tuning trials on a leg, on the same ``TuningEnv`` and registry as in simulation.
 
-It mirrors :func:`kneetune.tuning.experiment.run_one` with the leg in place
+It mirrors :func:`kneetune.experiment.tune.run_one` with the leg in place
 of the episodic simulator, tuner-agnostic: any registered tuner that is not
 a reference (FPI, dHDP, and whatever joins the registry):
 
@@ -24,6 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.results import trial_summary
+from kneetune.experiment.tune import build_problem, build_subject, draw_initial_table, trial_streams
 from kneetune.hardware.direct import LegSettings, direct_walker
 from kneetune.hardware.walker import LegStopped, LegWalker
 from kneetune.impedance import Impedance
@@ -36,9 +39,6 @@ from kneetune.task.protocol import TrialRecord, run_trial
 from kneetune.task.targets import Target, load_target_toml
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import build_problem, build_subject, draw_initial_table, trial_streams
-from kneetune.tuning.results import trial_summary
 
 
 def leg_tuners() -> tuple[str, ...]:

@@ -67,7 +67,7 @@ the jump over the slopes and re-learn the level over ``1 / (1 - lambda)``
 updates.
 
 **Prior.**  ``prior_file``: a JSON written by ``kneetune pretrain --tuner
-newton --population N`` (:mod:`kneetune.tuning.prior`): per group the
+newton --population N`` (:mod:`kneetune.experiment.prior`): per group the
 population's mean ``Theta`` and coefficient covariance, and the population's
 innovation variance; the trial starts from it (and the configured
 ``prior_dither``) instead of the uninformed model.
@@ -409,7 +409,7 @@ class ResponseModel:
 
 @dataclass(frozen=True)
 class ModelPrior:
-    """A population prior over the response model (written by :mod:`kneetune.tuning.prior`)."""
+    """A population prior over the response model (written by :mod:`kneetune.experiment.prior`)."""
 
     structure: Structure
     theta: list[Array]  #: per group, mean coefficients (2 x d)
@@ -636,7 +636,7 @@ def artefacts(tuner: Tuner) -> dict[str, Any]:
 
 
 def pretrain(config: NewtonConfig, request: PretrainRequest) -> dict[str, Any]:
-    from kneetune.tuning.prior import pretrain_prior
+    from kneetune.experiment.prior import pretrain_prior
 
     return pretrain_prior(config, request)
 

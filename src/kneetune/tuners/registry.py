@@ -84,7 +84,7 @@ class PretrainRequest:
     height_m: float | None = None
     backend: str = "mujoco"
     experiment: Any = None
-    """The base :class:`~kneetune.tuning.config.ExperimentConfig` (protocol, bounds, step...)."""
+    """The base :class:`~kneetune.experiment.config.ExperimentConfig` (protocol, bounds, step...)."""
 
 
 @dataclass(frozen=True)

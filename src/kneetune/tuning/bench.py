@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import ProgressReport, RunInterrupted, SimulatorFactory
 from kneetune.report.benchmarks_md import section_preamble, update_section
 from kneetune.subjects import make_subject
 from kneetune.task.cost import StageCost
@@ -26,8 +28,6 @@ from kneetune.task.problem import TuningProblem
 from kneetune.task.targets import Target
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext, TunerSpec
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import ProgressReport, RunInterrupted, SimulatorFactory
 from kneetune.tuning.reproduce import check_table, markdown, offset_progress, run_table, table_finished
 
 
@@ -229,7 +229,7 @@ def run_engine_tuning_check(
     """``base`` (noise-free) on each backend of ``factories``, same seeds: the same trials
     on each engine (each engine measures its own target and draws its own initial table
     from the same streams).  Each run resumes from ``runs_dir``."""
-    from kneetune.tuning.experiment import run_experiment
+    from kneetune.experiment.tune import run_experiment
 
     out = []
     plan = dict(engine_tuning_plan(runs_dir, base, tuple(factories)))
@@ -244,7 +244,7 @@ def run_engine_tuning_check(
 
 
 def engine_tuning_section(summaries: list[dict[str, Any]], command: str) -> str:
-    from kneetune.tuning.stats import mean_interval, wilson_interval
+    from kneetune.experiment.stats import mean_interval, wilson_interval
 
     lines = [
         "## Tuning on both engines (the cross-engine check of issue 7)",

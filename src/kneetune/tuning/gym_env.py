@@ -33,13 +33,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune._gym_registration import ENV_ID
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import build_problem, build_simulator
 from kneetune.impedance import Impedance
 from kneetune.sim.simulator import Simulator
 from kneetune.task.env import TuningEnv
 from kneetune.task.initial import draw_initial
 from kneetune.task.noise import noise_preset
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import build_problem, build_simulator
 
 __all__ = ["ENV_ID", "OBS_LIMIT", "ImpedanceTuningEnv"]
 
@@ -66,7 +66,7 @@ class ImpedanceTuningEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         noise: str | None = None,
         simulator: Simulator | None = None,
     ) -> None:
-        from kneetune.tuning.config import with_overrides
+        from kneetune.experiment.config import with_overrides
 
         cfg = with_overrides(config or ExperimentConfig(), subject=subject, backend=backend, noise=noise)
         self.config = cfg

@@ -35,11 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from kneetune.report.atomic import check_output_dir, write_atomic, write_text_atomic
-from kneetune.task.noise import NOISE_PRESETS
-from kneetune.tuners import registry
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import (
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.stats import mean_interval, wilson_interval
+from kneetune.experiment.tune import (
     ProgressReport,
     RunInterrupted,
     SimulatorFactory,
@@ -48,7 +46,9 @@ from kneetune.tuning.experiment import (
     finished_trials,
     run_experiment,
 )
-from kneetune.tuning.stats import mean_interval, wilson_interval
+from kneetune.report.atomic import check_output_dir, write_atomic, write_text_atomic
+from kneetune.task.noise import NOISE_PRESETS
+from kneetune.tuners import registry
 
 NOISE_LABELS = {
     "none": "noise-free",
@@ -408,8 +408,8 @@ def _newton_prior(base: ExperimentConfig, path: Path, factory: SimulatorFactory)
     ``TABLE3_PRIOR_POPULATION`` subjects drawn from run seed ``base.seed + 1000``)."""
     out = path.parent
     if not path.exists():
+        from kneetune.experiment.prior import pretrain_prior
         from kneetune.tuners.registry import PretrainRequest
-        from kneetune.tuning.prior import pretrain_prior
 
         out.mkdir(parents=True, exist_ok=True)
         base_cfg = dataclasses.replace(base, tuner="newton")
@@ -420,8 +420,8 @@ def _newton_prior(base: ExperimentConfig, path: Path, factory: SimulatorFactory)
 
 
 def _prior_note(path: Path, base: ExperimentConfig) -> str:
+    from kneetune.experiment.prior import held_out
     from kneetune.fileio import read_json
-    from kneetune.tuning.prior import held_out
 
     doc = read_json(path, "Newton prior file")
     pop = doc.get("population", [])

@@ -47,22 +47,22 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from kneetune.fileio import json_safe
-from kneetune.phases import PHASE_NAMES
-from kneetune.report.atomic import write_atomic, write_text_atomic
-from kneetune.tuners.pice import PICEConfig, pice_experiment
-from kneetune.tuners.pice import pretrain as pice_pretrain
-from kneetune.tuners.registry import PretrainRequest
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.dataset import collect, head, validate_dataset, write_dataset
-from kneetune.tuning.experiment import (
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.dataset import collect, head, validate_dataset, write_dataset
+from kneetune.experiment.stats import mean_interval, wilson_interval
+from kneetune.experiment.tune import (
     ProgressReport,
     RunInterrupted,
     SimulatorFactory,
     finished_trials,
     run_experiment,
 )
-from kneetune.tuning.stats import mean_interval, wilson_interval
+from kneetune.fileio import json_safe
+from kneetune.phases import PHASE_NAMES
+from kneetune.report.atomic import write_atomic, write_text_atomic
+from kneetune.tuners.pice import PICEConfig, pice_experiment
+from kneetune.tuners.pice import pretrain as pice_pretrain
+from kneetune.tuners.registry import PretrainRequest
 
 TABLES = ("pice-fig4", "pice-table2", "pice-fig8")
 INITIAL_SPREAD = 0.3

@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import SimulatorFactory
 from kneetune.tuners.base import N_ACTION, N_PHASES
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import SimulatorFactory
 
 Array = NDArray[np.float64]
 ALGOS = ("sac", "ppo")
@@ -77,7 +77,7 @@ def _sb3() -> Any:
 
 def make_env(cfg: ExperimentConfig, factory: SimulatorFactory | None = None) -> Any:
     """The Gymnasium tuning environment of ``cfg`` (its simulator from ``factory`` if given)."""
-    from kneetune.tuning.experiment import build_simulator
+    from kneetune.experiment.tune import build_simulator
     from kneetune.tuning.gym_env import ImpedanceTuningEnv
 
     sim = build_simulator(cfg, factory) if factory is not None else None
@@ -174,11 +174,11 @@ def load_policy(path: str | Path) -> Any:
 def evaluate(policy_file: str | Path, cfg: ExperimentConfig, factory: SimulatorFactory,
              out_dir: str | Path | None = None) -> dict[str, Any]:
     """Tune ``cfg.trials`` new trials with the trained policy; the summary of ``kneetune tune``."""
+    from kneetune.experiment.results import run_summary, trial_summary, write_summary
+    from kneetune.experiment.tune import build_problem, build_simulator, draw_initial_table, trial_streams
     from kneetune.task.env import TuningEnv
     from kneetune.task.noise import noise_preset
     from kneetune.task.protocol import run_trial
-    from kneetune.tuning.experiment import build_problem, build_simulator, draw_initial_table, trial_streams
-    from kneetune.tuning.results import run_summary, trial_summary, write_summary
 
     model = load_policy(policy_file)
     sim = build_simulator(cfg, factory)

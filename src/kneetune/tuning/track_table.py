@@ -7,7 +7,7 @@ successful trials, ``trials / 10`` new trials per policy, so about as many
 trials as in training: the paper's 10 x 30 is ``kneetune track --policies
 DIR --trials 30``; a tuner that carries no policy runs fresh trials), each a
 tracking run
-(:mod:`kneetune.tuning.track_run`) in its own directory, resumable.  Each row
+(:mod:`kneetune.experiment.track`) in its own directory, resumable.  Each row
 gives its success rate with a 95 % Wilson interval and its mean tuning steps
 with a 95 % Student-t interval, beside the paper's figures; the figures are
 Fig. 4 (one trial per row: profiles and tracking errors with tolerance bands
@@ -28,15 +28,15 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.stats import mean_interval, wilson_interval
+from kneetune.experiment.track import run_tracking
+from kneetune.experiment.track_plot import plot_rms, plot_tracking_trial
 from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
 from kneetune.task.tracking import Scenario, Stage, TrackingConfig
 from kneetune.tuners import registry
-from kneetune.tuning.config import ExperimentConfig
 from kneetune.tuning.reproduce import pct, tag_trials
-from kneetune.tuning.stats import mean_interval, wilson_interval
-from kneetune.tuning.track_plot import plot_rms, plot_tracking_trial
-from kneetune.tuning.track_run import run_tracking
 
 TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
 

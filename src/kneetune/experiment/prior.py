@@ -39,19 +39,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kneetune.report.atomic import write_text_atomic
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
-from kneetune.task.protocol import TrialRecord
-from kneetune.tuners.newton import N_U, N_Z, ModelPrior, NewtonConfig, Structure, group_params
-from kneetune.tuners.registry import PretrainRequest
-from kneetune.tuning.config import ExperimentConfig
-from kneetune.tuning.experiment import (
+from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.tune import (
     SimulatorFactory,
     build_problem,
     build_simulator,
     draw_initial_table,
     run_one,
 )
+from kneetune.report.atomic import write_text_atomic
+from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.task.protocol import TrialRecord
+from kneetune.tuners.newton import N_U, N_Z, ModelPrior, NewtonConfig, Structure, group_params
+from kneetune.tuners.registry import PretrainRequest
 
 Array = NDArray[np.float64]
 

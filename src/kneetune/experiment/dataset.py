@@ -172,18 +172,18 @@ def collect(
     """Walk ``updates`` impedance updates of ``behavior`` (``random`` or a registered tuner) on
     ``cfg``'s subject and protocol, trial after trial (each from the run's initial table of
     ``cfg.seed``), and return the samples as a dataset table (nothing is written)."""
-    from kneetune.task.env import TuningEnv
-    from kneetune.task.noise import noise_preset
-    from kneetune.tuners import registry
-    from kneetune.tuners.registry import BuildContext
-    from kneetune.tuning.config import to_dict
-    from kneetune.tuning.experiment import (
+    from kneetune.experiment.config import to_dict
+    from kneetune.experiment.tune import (
         build_problem,
         build_simulator,
         draw_initial_table,
         protocol_dict,
         trial_streams,
     )
+    from kneetune.task.env import TuningEnv
+    from kneetune.task.noise import noise_preset
+    from kneetune.tuners import registry
+    from kneetune.tuners.registry import BuildContext
 
     if isinstance(updates, bool) or not isinstance(updates, int) or not 1 <= updates <= 1_000_000:
         raise ValueError(f"--updates {updates!r} must be an integer in [1, 1000000]")

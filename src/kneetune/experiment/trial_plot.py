@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.results import trial_stem
 from kneetune.fileio import read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic
-from kneetune.tuning.results import trial_stem
 
 
 def plot_trial(run_dir: str | Path, trial: int, path: str | Path) -> Path:

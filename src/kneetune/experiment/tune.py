@@ -47,6 +47,15 @@ from typing import Any
 
 import numpy as np
 
+from kneetune.experiment.config import ExperimentConfig, to_dict
+from kneetune.experiment.results import (
+    read_trial_summary,
+    run_summary,
+    trial_finished,
+    trial_summary,
+    write_summary,
+    write_trial,
+)
 from kneetune.fileio import read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
@@ -62,15 +71,6 @@ from kneetune.task.protocol import ProgressCallback, TrialRecord, run_trial
 from kneetune.task.targets import Target, load_target_toml, reachable_target
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
-from kneetune.tuning.config import ExperimentConfig, to_dict
-from kneetune.tuning.results import (
-    read_trial_summary,
-    run_summary,
-    trial_finished,
-    trial_summary,
-    write_summary,
-    write_trial,
-)
 
 SimulatorFactory = Callable[..., Simulator]
 """``factory(subject, start=...) -> Simulator`` (a picklable callable)."""

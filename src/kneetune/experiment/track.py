@@ -1,6 +1,6 @@
 """A tracking run: N seeded trials of one tuner in one scenario and stage, resumable.
 
-Like :mod:`kneetune.tuning.experiment` (same config, registry, trial loop,
+Like :mod:`kneetune.experiment.tune` (same config, registry, trial loop,
 records and atomic writes), with the tracking pieces of
 :mod:`kneetune.task.tracking`: a continuous walker, a per-cycle target, the
 scenario's task.
@@ -39,6 +39,9 @@ from typing import Any
 import numpy as np
 
 import kneetune
+from kneetune.experiment.config import ExperimentConfig, to_dict
+from kneetune.experiment.results import read_trial_summary, trial_stem, trial_summary, write_trial
+from kneetune.experiment.tune import protocol_dict, record_initial_table
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
@@ -66,9 +69,6 @@ from kneetune.task.tracking import (
 from kneetune.tuners import registry
 from kneetune.tuners.policy import POLICY_ARTEFACT
 from kneetune.tuners.registry import BuildContext
-from kneetune.tuning.config import ExperimentConfig, to_dict
-from kneetune.tuning.experiment import protocol_dict, record_initial_table
-from kneetune.tuning.results import read_trial_summary, trial_stem, trial_summary, write_trial
 
 ContinuousFactory = Callable[..., ContinuousSimulator]
 """``factory(subject, episodic=...) -> ContinuousSimulator`` (a picklable callable)."""
