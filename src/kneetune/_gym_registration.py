@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from importlib.machinery import ModuleSpec
 
 ENV_ID = "kneetune/ImpedanceTuning-v0"
-ENTRY_POINT = "kneetune.tuning.gym_env:ImpedanceTuningEnv"
+ENTRY_POINT = "kneetune.rl.gym_env:ImpedanceTuningEnv"
 
 
 def register_now() -> None:

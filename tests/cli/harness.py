@@ -146,8 +146,8 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     for cls in (VPCDNNSolver, QuadprogDirect, LibrarySolver):
         monkeypatch.setattr(cls, "solve", refuse)
     # the tuning commands: building the simulator of an experiment, timing the tuners
+    from kneetune.bench import tuners as bench
     from kneetune.experiment import tune as experiment
-    from kneetune.tuning import bench
 
     monkeypatch.setattr(experiment, "build_simulator", refuse)
     monkeypatch.setattr(bench, "time_tuners", refuse)

@@ -203,7 +203,7 @@ def test_reproduce_dhdp_table3_walks_the_tracking_walker(mujoco: None, tmp_path)
     from dataclasses import replace
 
     from kneetune.experiment.config import ExperimentConfig
-    from kneetune.tuning.track_table import run_track_table
+    from kneetune.reproduce.dhdp import run_track_table
 
     base = ExperimentConfig(trials=1, seed=0)
     base = replace(base, protocol=replace(base.protocol, max_cycles=12))

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from kneetune.bench.tuners import run_tuning_benchmark, time_tuners, write_tuners_section, write_tuning_section
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.tuning.bench import run_tuning_benchmark, time_tuners, write_tuners_section, write_tuning_section
 from tests.tuning.fakes import fake_factory
 
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kneetune.bench.pice import synthetic_samples, time_offline, write_offline_section
 from kneetune.tuners.pice import PICEConfig
-from kneetune.tuning.bench_pice import synthetic_samples, time_offline, write_offline_section
 
 
 def test_synthetic_samples_are_a_linear_system_in_the_box() -> None:

@@ -11,7 +11,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 
 from kneetune.experiment.config import ExperimentConfig  # noqa: E402
-from kneetune.tuning.gym_env import ENV_ID, ImpedanceTuningEnv  # noqa: E402
+from kneetune.rl.gym_env import ENV_ID, ImpedanceTuningEnv  # noqa: E402
 from tests.conftest import require_backend  # noqa: E402
 from tests.tuning.fakes import FakeSimulator  # noqa: E402
 

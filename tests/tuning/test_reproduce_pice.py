@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 
 from kneetune.experiment.config import ExperimentConfig
+from kneetune.reproduce.fpi import TABLES, run_table
+from kneetune.reproduce.pice import TABLES as PICE_TABLES
+from kneetune.reproduce.pice import PacedFactory, _row_stats, pice_base
 from kneetune.subjects import make_subject
-from kneetune.tuning.reproduce import TABLES, run_table
-from kneetune.tuning.reproduce_pice import TABLES as PICE_TABLES
-from kneetune.tuning.reproduce_pice import PacedFactory, _row_stats, pice_base
 from tests.tuning.fakes import FakeSimulator
 
 

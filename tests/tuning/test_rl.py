@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.tuning.rl import RLConfig
+from kneetune.rl.train import RLConfig
 from tests.conftest import require_extra
 
 from .fakes import fake_factory
@@ -25,7 +25,7 @@ def test_rl_settings_are_checked() -> None:
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
 def test_sb3_trains_a_few_hundred_steps_and_the_policy_tunes_new_trials(tmp_path: Path, algo: str) -> None:
     require_extra("stable_baselines3", "rl")
-    from kneetune.tuning.rl import PolicyTuner, evaluate, load_policy, train
+    from kneetune.rl.train import PolicyTuner, evaluate, load_policy, train
 
     cfg = ExperimentConfig(backend="fake", trials=2, seed=5)
     out = tmp_path / "policy.zip"
@@ -42,7 +42,7 @@ def test_sb3_trains_a_few_hundred_steps_and_the_policy_tunes_new_trials(tmp_path
 
 def test_a_missing_policy_file_is_one_clear_error(tmp_path: Path) -> None:
     require_extra("stable_baselines3", "rl")
-    from kneetune.tuning.rl import load_policy
+    from kneetune.rl.train import load_policy
 
     with pytest.raises(ValueError, match="does not exist"):
         load_policy(tmp_path / "none.zip")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kneetune.bench.tuners import _synthetic_problem
 from kneetune.experiment.stats import mean_interval, wilson_interval
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
-from kneetune.tuning.bench import _synthetic_problem
 
 
 def test_wilson_interval_textbook_values() -> None:

@@ -27,11 +27,11 @@ def bench_all(
 
     Each section is written when it is done: an interrupted run keeps the sections finished before.
     """
+    from kneetune.bench.tuners import time_tuners, write_tuners_section
     from kneetune.bench.walk import run_engine_comparison, run_walk_benchmark
     from kneetune.cli.common import output_file, user_errors
     from kneetune.kneeankle import run_qp_benchmark
     from kneetune.sim.registry import require_backend
-    from kneetune.tuning.bench import time_tuners, write_tuners_section
 
     output_file(out, "--out", readable=True)
     with user_errors():

@@ -29,8 +29,8 @@ def bench_pice_offline(
     """PICE Algorithm 1 on 135 samples per phase: synthetic (compiled and Python kernels) and datasets."""
     from dataclasses import asdict
 
+    from kneetune.bench.pice import time_offline, write_offline_section
     from kneetune.experiment.dataset import validate_dataset
-    from kneetune.tuning.bench_pice import time_offline, write_offline_section
 
     output_file(out, "--out", readable=True)
     files = list(data or [])

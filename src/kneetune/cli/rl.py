@@ -39,7 +39,7 @@ def rl_train(
     """Train SAC or PPO on many simulated tuning trials (each episode a fresh initial impedance)."""
     from kneetune.cli.tune import simulator_factory
     from kneetune.experiment.config import ExperimentConfig
-    from kneetune.tuning.rl import RLConfig, _sb3, train
+    from kneetune.rl.train import RLConfig, _sb3, train
 
     output_file(out, "--out")
     with user_errors():
@@ -70,7 +70,7 @@ def rl_evaluate(
     """Tune new trials with a trained policy: success rate and tuning cycles, as kneetune tune reports them."""
     from kneetune.cli.tune import simulator_factory
     from kneetune.experiment.config import ExperimentConfig, with_overrides
-    from kneetune.tuning.rl import evaluate
+    from kneetune.rl.train import evaluate
 
     if not policy.is_file():
         fail(f"--policy {str(policy)!r} is not a file (a policy written by kneetune rl train)")

@@ -320,7 +320,7 @@ def reproduce(
     """One paper table: every row with 95 % intervals and the paper's figures; Markdown, JSON and PNG."""
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
-    from kneetune.tuning.reproduce import check_table, run_table
+    from kneetune.reproduce.fpi import check_table, run_table
 
     with user_errors():
         base = load_config(config) if config else ExperimentConfig()
@@ -453,7 +453,7 @@ def bench_tuners(
     """Tuner compute time per update, no simulator (writes BENCHMARKS.md section 'tuners')."""
     from dataclasses import asdict
 
-    from kneetune.tuning.bench import time_tuners, write_tuners_section
+    from kneetune.bench.tuners import time_tuners, write_tuners_section
 
     output_file(out, "--out", readable=True)
     with user_errors():
@@ -481,10 +481,10 @@ def bench_tuning(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object (no progress bar).")] = False,
 ) -> None:
     """FPI Table III (every condition, every registered tuner) on tutorial and adult (BENCHMARKS.md 'tuning')."""
+    from kneetune.bench.tuners import run_tuning_benchmark, tuning_benchmark_plan, write_tuning_section
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
-    from kneetune.tuning.bench import run_tuning_benchmark, tuning_benchmark_plan, write_tuning_section
-    from kneetune.tuning.reproduce import check_table
+    from kneetune.reproduce.fpi import check_table
 
     output_file(out, "--out", readable=True)
     with user_errors():
@@ -529,8 +529,8 @@ def bench_tuning_engines(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """The same tuning trials on MuJoCo and OpenSim, noise-free (BENCHMARKS.md 'tuning-engines')."""
+    from kneetune.bench.tuners import engine_tuning_plan, run_engine_tuning_check, write_engine_tuning_section
     from kneetune.experiment.tune import check_experiment
-    from kneetune.tuning.bench import engine_tuning_plan, run_engine_tuning_check, write_engine_tuning_section
 
     _check_tuner(tuner)
     output_file(out, "--out", readable=True)

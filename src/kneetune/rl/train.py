@@ -5,7 +5,7 @@ What a user who reaches for a general-purpose deep-RL library would do
 trials with it.
 
 * **Training** (:func:`train`, ``kneetune rl train``): the Gymnasium
-  environment of :mod:`kneetune.tuning.gym_env` (8 scaled states in, 12
+  environment of :mod:`kneetune.rl.gym_env` (8 scaled states in, 12
   scaled actions in [-1, 1] out, reward minus the summed stage cost, success
   terminates); every episode is a tuning trial from a fresh initial
   impedance drawn with the protocol's rule from the environment's seeded
@@ -78,7 +78,7 @@ def _sb3() -> Any:
 def make_env(cfg: ExperimentConfig, factory: SimulatorFactory | None = None) -> Any:
     """The Gymnasium tuning environment of ``cfg`` (its simulator from ``factory`` if given)."""
     from kneetune.experiment.tune import build_simulator
-    from kneetune.tuning.gym_env import ImpedanceTuningEnv
+    from kneetune.rl.gym_env import ImpedanceTuningEnv
 
     sim = build_simulator(cfg, factory) if factory is not None else None
     return ImpedanceTuningEnv(cfg, simulator=sim)
@@ -139,7 +139,7 @@ class PolicyTuner:
 
     def act(self, states: Array, rng: np.random.Generator) -> Array:
         del rng
-        from kneetune.tuning.gym_env import OBS_LIMIT
+        from kneetune.rl.gym_env import OBS_LIMIT
 
         obs = np.clip(np.nan_to_num(np.asarray(states, dtype=float).reshape(8), nan=0.0), -OBS_LIMIT, OBS_LIMIT)
         action, _ = self.model.predict(obs, deterministic=True)

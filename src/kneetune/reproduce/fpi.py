@@ -20,9 +20,9 @@ Tables (``TABLES``):
   N_b = 20);
 * ``dhdp-table3`` (and ``dhdp-table3-episodic``): the dHDP paper's tracking
   scenarios, training and testing, every registered tuner
-  (:mod:`kneetune.tuning.track_table`);
+  (:mod:`kneetune.reproduce.dhdp`);
 * ``pice-fig4``, ``pice-table2``, ``pice-fig8``: the PICE paper's offline,
-  online and robustness tests (:mod:`kneetune.tuning.reproduce_pice`).
+  online and robustness tests (:mod:`kneetune.reproduce.pice`).
 """
 
 from __future__ import annotations
@@ -176,9 +176,9 @@ def fpi_table4_rows(supplemental_file: str) -> list[Row]:
     ]
 
 
-#: the tracking tables (the dHDP paper's Table III, :mod:`kneetune.tuning.track_table`)
+#: the tracking tables (the dHDP paper's Table III, :mod:`kneetune.reproduce.dhdp`)
 TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
-PICE_TABLES = ("pice-fig4", "pice-table2", "pice-fig8")  #: kneetune.tuning.reproduce_pice
+PICE_TABLES = ("pice-fig4", "pice-table2", "pice-fig8")  #: kneetune.reproduce.pice
 TABLES = ("fpi-table2", "fpi-table3", "fpi-table4", *TRACK_TABLES, *PICE_TABLES)
 
 
@@ -224,7 +224,7 @@ def table_rows(table: str, supplemental_file: str = "", newton_prior: str | None
     if table not in TABLES or table in TRACK_TABLES:
         raise ValueError(f"table {table!r} is not one of {', '.join(t for t in TABLES if t not in TRACK_TABLES)}")
     if table in PICE_TABLES:
-        raise ValueError(f"table {table!r} is a PICE table; its runs are planned by kneetune.tuning.reproduce_pice")
+        raise ValueError(f"table {table!r} is a PICE table; its runs are planned by kneetune.reproduce.pice")
     if table == "fpi-table3":
         return fpi_table3_rows(newton_prior)
     if table == "fpi-table2":
@@ -281,11 +281,11 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
     out = Path(out_dir)
     check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
     if table in TRACK_TABLES:
-        from kneetune.tuning.track_table import check_track_table
+        from kneetune.reproduce.dhdp import check_track_table
 
         return check_track_table(table, base, out, what)
     if table in PICE_TABLES:
-        from kneetune.tuning.reproduce_pice import pice_table_trials
+        from kneetune.reproduce.pice import pice_table_trials
 
         return pice_table_trials(table, base)
     total = 0
@@ -301,7 +301,7 @@ def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path,
                    tuners: tuple[str, ...] | None = None) -> int:
     """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
     if table in TRACK_TABLES:
-        from kneetune.tuning.track_table import track_table_finished
+        from kneetune.reproduce.dhdp import track_table_finished
 
         return track_table_finished(out_dir)
     return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir, tuners))
@@ -341,11 +341,11 @@ def run_table(
     total = check_table(table, base, out, tuners=tuners)
     if table in TRACK_TABLES:
         # the tracking tables walk continuously: a dispatched module with its own simulators
-        from kneetune.tuning.track_table import run_track_table
+        from kneetune.reproduce.dhdp import run_track_table
 
         return run_track_table(table, base, out, on_trial=on_trial, on_progress=on_progress, total=total)
     if table in PICE_TABLES:
-        from kneetune.tuning.reproduce_pice import run_pice_table
+        from kneetune.reproduce.pice import run_pice_table
 
         return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
     results = []

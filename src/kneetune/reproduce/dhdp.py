@@ -34,9 +34,9 @@ from kneetune.experiment.track import run_tracking
 from kneetune.experiment.track_plot import plot_rms, plot_tracking_trial
 from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
+from kneetune.reproduce.fpi import pct, tag_trials
 from kneetune.task.tracking import Scenario, Stage, TrackingConfig
 from kneetune.tuners import registry
-from kneetune.tuning.reproduce import pct, tag_trials
 
 TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
 

@@ -22,13 +22,13 @@ import numpy as np
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.tune import ProgressReport, RunInterrupted, SimulatorFactory
 from kneetune.report.benchmarks_md import section_preamble, update_section
+from kneetune.reproduce.fpi import check_table, markdown, offset_progress, run_table, table_finished
 from kneetune.subjects import make_subject
 from kneetune.task.cost import StageCost
 from kneetune.task.problem import TuningProblem
 from kneetune.task.targets import Target
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext, TunerSpec
-from kneetune.tuning.reproduce import check_table, markdown, offset_progress, run_table, table_finished
 
 
 @dataclass(frozen=True)
