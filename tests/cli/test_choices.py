@@ -26,7 +26,7 @@ def test_every_solver_has_an_install_source() -> None:
 def test_tuning_literals_match_the_library() -> None:
     from kneetune.cli import tune
     from kneetune.experiment.config import EXECUTORS
-    from kneetune.reproduce.fpi import TABLES
+    from kneetune.reproduce.tables import TABLES
     from kneetune.task.noise import NOISE_PRESETS
     from kneetune.tuners.fpi import MODES
 

@@ -14,18 +14,18 @@ from typer.testing import CliRunner
 
 from kneetune.cli import tune as tune_cli
 from kneetune.cli.main import app
+from kneetune.experiment.collect import collect
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.experiment.dataset import (
+from kneetune.experiment.tune import run_experiment
+from kneetune.task.dataset import (
     COLUMNS,
     DatasetError,
-    collect,
     head,
     read_datasets,
     validate_dataset,
     validate_table,
     write_dataset,
 )
-from kneetune.experiment.tune import run_experiment
 from kneetune.tuners.pice import PICEConfig, pice_experiment
 from kneetune.tuners.registry import PretrainRequest, get
 from tests.tuning.fakes import fake_factory

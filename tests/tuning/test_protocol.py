@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from kneetune.experiment.trial import run_trial
 from kneetune.impedance import Impedance
 from kneetune.task.env import TuningEnv
 from kneetune.task.initial import InitialConfig, draw_initial
 from kneetune.task.noise import noise_preset
 from kneetune.task.problem import Bounds, TuningProblem
-from kneetune.task.protocol import EVENT_FALL, EVENT_SAFETY, ProtocolConfig, run_trial
+from kneetune.task.protocol import EVENT_FALL, EVENT_SAFETY, ProtocolConfig
 from kneetune.task.targets import reachable_target
 from kneetune.tuners.base import PerPhaseTuner
 from tests.tuning.fakes import FakeSimulator

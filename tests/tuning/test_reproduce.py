@@ -13,7 +13,7 @@ from kneetune.cli import tune as tune_cli
 from kneetune.cli.main import app
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.tune import run_experiment
-from kneetune.reproduce.fpi import run_table
+from kneetune.reproduce.tables import run_table
 from tests.tuning.fakes import fake_factory
 
 
@@ -53,7 +53,7 @@ def test_fpi_table3_tuners_subset_runs_only_their_rows_in_the_same_directories(t
     same = {r["key"] if "key" in r else (r["label"], r["noise"]): r for r in full["rows"]}
     for r in doc["rows"]:  # the same rows as in the full table (a subset is not a different experiment)
         assert same[r["key"] if "key" in r else (r["label"], r["noise"])]["success_rate"] == r["success_rate"]
-    from kneetune.reproduce.fpi import check_table
+    from kneetune.reproduce.tables import check_table
 
     with pytest.raises(ValueError, match="'oracle' has no rows in fpi-table3"):
         check_table("fpi-table3", _base(), tmp_path / "x", tuners=("fpi", "oracle"))

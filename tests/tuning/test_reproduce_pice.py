@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.reproduce.fpi import TABLES, run_table
 from kneetune.reproduce.pice import TABLES as PICE_TABLES
 from kneetune.reproduce.pice import PacedFactory, _row_stats, pice_base
+from kneetune.reproduce.tables import TABLES, run_table
 from kneetune.subjects import make_subject
 from tests.tuning.fakes import FakeSimulator
 

@@ -11,12 +11,13 @@ import pytest
 
 from kneetune.experiment.config import ExperimentConfig, with_overrides
 from kneetune.experiment.track import run_tracking, select_policies
+from kneetune.experiment.trial import run_trial
 from kneetune.impedance import Impedance
 from kneetune.subjects.variation import NOMINAL_GAIT
 from kneetune.task.cost import StageCost
 from kneetune.task.env import TuningEnv
 from kneetune.task.problem import TuningProblem
-from kneetune.task.protocol import ProtocolConfig, run_trial
+from kneetune.task.protocol import ProtocolConfig
 from kneetune.task.tracking import (
     PACE_TEST,
     PACE_TRAIN,

@@ -103,7 +103,7 @@ def time_offline(samples: int = 135, repeats: int = 3, seed: int = 0,
     if python_baseline:
         rows.append(_row("synthetic", "python", synthetic, cfg, seed, pice.iterate21, repeats))
     if data_files:
-        from kneetune.experiment.dataset import read_datasets
+        from kneetune.task.dataset import read_datasets
 
         for f in data_files:
             data = read_datasets([f])

@@ -22,7 +22,9 @@ import numpy as np
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.tune import ProgressReport, RunInterrupted, SimulatorFactory
 from kneetune.report.benchmarks_md import section_preamble, update_section
-from kneetune.reproduce.fpi import check_table, markdown, offset_progress, run_table, table_finished
+from kneetune.reproduce.common import offset_progress
+from kneetune.reproduce.fpi import markdown
+from kneetune.reproduce.tables import check_table, run_table, table_finished
 from kneetune.subjects import make_subject
 from kneetune.task.cost import StageCost
 from kneetune.task.problem import TuningProblem

@@ -30,7 +30,7 @@ def bench_pice_offline(
     from dataclasses import asdict
 
     from kneetune.bench.pice import time_offline, write_offline_section
-    from kneetune.experiment.dataset import validate_dataset
+    from kneetune.task.dataset import validate_dataset
 
     output_file(out, "--out", readable=True)
     files = list(data or [])

@@ -54,9 +54,9 @@ def collect(
 ) -> None:
     """Walk N impedance updates of a behaviour policy in simulation and write the samples (x, u, g, x')."""
     from kneetune.cli.tune import simulator_factory
+    from kneetune.experiment.collect import collect as collect_samples
     from kneetune.experiment.config import ExperimentConfig, load_config, with_overrides
-    from kneetune.experiment.dataset import collect as collect_samples
-    from kneetune.experiment.dataset import write_dataset
+    from kneetune.task.dataset import write_dataset
     from kneetune.tuners import registry
     from kneetune.tuners.pice import pice_experiment
 
@@ -92,7 +92,7 @@ def validate(
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Check a dataset's schema, units and values; a bad file gives one line naming the column and row (exit 2)."""
-    from kneetune.experiment.dataset import validate_dataset
+    from kneetune.task.dataset import validate_dataset
 
     with user_errors():
         info = validate_dataset(file)

@@ -50,7 +50,8 @@ def pretrain(
             fail(f"--data {str(path)!r} is not a readable file (an offline dataset, Parquet)")
     with user_errors():
         spec = registry.get(tuner)
-        if spec.pretrain is None:
+        hook = spec.pretrain_hook()
+        if hook is None:
             offered = [n for n in registry.names() if registry.get(n).pretrain is not None]
             raise ValueError(f"tuner {tuner!r} has no offline training; these do: {', '.join(offered) or 'none'}")
         base = load_config(config) if config else ExperimentConfig(tuner=tuner)
@@ -58,7 +59,7 @@ def pretrain(
             out=str(out), data_files=tuple(str(p) for p in data or ()), population=population, seed=seed,
             subject=subject, mass_kg=mass_kg, height_m=height_m, backend=backend, experiment=base,
         )
-        summary = spec.pretrain(base.settings(tuner), request)
+        summary = hook(base.settings(tuner), request)
     if json_out:
         print_json(summary)
         return

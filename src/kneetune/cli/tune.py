@@ -320,7 +320,7 @@ def reproduce(
     """One paper table: every row with 95 % intervals and the paper's figures; Markdown, JSON and PNG."""
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
-    from kneetune.reproduce.fpi import check_table, run_table
+    from kneetune.reproduce.tables import check_table, run_table
 
     with user_errors():
         base = load_config(config) if config else ExperimentConfig()
@@ -484,7 +484,7 @@ def bench_tuning(
     from kneetune.bench.tuners import run_tuning_benchmark, tuning_benchmark_plan, write_tuning_section
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
-    from kneetune.reproduce.fpi import check_table
+    from kneetune.reproduce.tables import check_table
 
     output_file(out, "--out", readable=True)
     with user_errors():

@@ -41,6 +41,7 @@ import numpy as np
 import kneetune
 from kneetune.experiment.config import ExperimentConfig, to_dict
 from kneetune.experiment.results import read_trial_summary, trial_stem, trial_summary, write_trial
+from kneetune.experiment.trial import run_trial
 from kneetune.experiment.tune import protocol_dict, record_initial_table
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
@@ -55,7 +56,7 @@ from kneetune.task.env import TuningEnv
 from kneetune.task.initial import InitialDraw
 from kneetune.task.noise import noise_preset
 from kneetune.task.problem import TuningProblem
-from kneetune.task.protocol import TrialRecord, run_trial
+from kneetune.task.protocol import TrialRecord
 from kneetune.task.tracking import (
     Scenario,
     ScenarioTask,

@@ -56,6 +56,7 @@ from kneetune.experiment.results import (
     write_summary,
     write_trial,
 )
+from kneetune.experiment.trial import run_trial
 from kneetune.fileio import read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
@@ -67,7 +68,7 @@ from kneetune.task.env import TuningEnv
 from kneetune.task.initial import InitialDraw, initial_table
 from kneetune.task.noise import noise_preset
 from kneetune.task.problem import TuningProblem
-from kneetune.task.protocol import ProgressCallback, TrialRecord, run_trial
+from kneetune.task.protocol import ProgressCallback, TrialRecord
 from kneetune.task.targets import Target, load_target_toml, reachable_target
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext

@@ -11,7 +11,7 @@ a reference (FPI, dHDP, and whatever joins the registry):
   subject's nominal impedance walked continuously on a direct leg with the
   same settings (a steady cycle; the limiter's ramp and the device's
   quantisation are part of the leg), unless the config names a target file;
-* the trial is :func:`kneetune.task.protocol.run_trial` over a
+* the trial is :func:`kneetune.experiment.trial.run_trial` over a
   :class:`~kneetune.task.env.TuningEnv` whose simulator is the leg's
   :class:`~kneetune.hardware.walker.LegWalker`.
 """
@@ -26,6 +26,7 @@ import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.results import trial_summary
+from kneetune.experiment.trial import run_trial
 from kneetune.experiment.tune import build_problem, build_subject, draw_initial_table, trial_streams
 from kneetune.hardware.direct import LegSettings, direct_walker
 from kneetune.hardware.walker import LegStopped, LegWalker
@@ -35,7 +36,7 @@ from kneetune.task.cost import StageCost
 from kneetune.task.env import TuningEnv
 from kneetune.task.noise import noise_preset
 from kneetune.task.problem import TuningProblem
-from kneetune.task.protocol import TrialRecord, run_trial
+from kneetune.task.protocol import TrialRecord
 from kneetune.task.targets import Target, load_target_toml
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext

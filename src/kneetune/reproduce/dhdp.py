@@ -32,9 +32,11 @@ from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.stats import mean_interval, wilson_interval
 from kneetune.experiment.track import run_tracking
 from kneetune.experiment.track_plot import plot_rms, plot_tracking_trial
+from kneetune.experiment.tune import ProgressReport, SimulatorFactory
 from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
-from kneetune.reproduce.fpi import pct, tag_trials
+from kneetune.reproduce.common import pct, tag_trials
+from kneetune.reproduce.spec import OnTrial, TableSpec
 from kneetune.task.tracking import Scenario, Stage, TrackingConfig
 from kneetune.tuners import registry
 
@@ -259,3 +261,24 @@ def _arrow(a: float | None, b: float | None, digits: int) -> str:
         return "-"
     return f"{a:.{digits}f} -> {b:.{digits}f}"
 
+
+
+def _table_check(table: str, base: ExperimentConfig, out: Path, what: str, tuners: tuple[str, ...] | None) -> int:
+    del tuners
+    return check_track_table(table, base, out, what)
+
+
+def _table_finished(table: str, base: ExperimentConfig, out: Path, tuners: tuple[str, ...] | None) -> int:
+    del table, base, tuners
+    return track_table_finished(out)
+
+
+def _table_run(table: str, base: ExperimentConfig, out: Path, factory: SimulatorFactory, *, total: int,
+         on_trial: OnTrial = None, on_progress: ProgressReport | None = None,
+         tuners: tuple[str, ...] | None = None) -> dict[str, Any]:
+    # the tracking tables walk continuously: their own simulators, not the factory's
+    del factory, tuners
+    return run_track_table(table, base, out, on_trial=on_trial, on_progress=on_progress, total=total)
+
+
+SPECS = tuple(TableSpec(name, "dhdp", _table_check, _table_finished, _table_run, markdown) for name in TRACK_TABLES)

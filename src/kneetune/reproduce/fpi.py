@@ -6,7 +6,7 @@ directory, so a table resumes row by row and trial by trial.  Every row's
 success rate carries a 95 % Wilson interval and its mean tuning time (over
 the successful trials) a 95 % Student-t interval.
 
-Tables (``TABLES``):
+Tables (:data:`kneetune.reproduce.tables.TABLES`):
 
 * ``fpi-table3``: FPI paper Table III, every condition (noise-free, sensor
   5 %/10 %, actuator 5 %/10 %, human variability), one row per registered
@@ -46,7 +46,9 @@ from kneetune.experiment.tune import (
     finished_trials,
     run_experiment,
 )
-from kneetune.report.atomic import check_output_dir, write_atomic, write_text_atomic
+from kneetune.report.atomic import write_atomic, write_text_atomic
+from kneetune.reproduce.common import offset_progress, pct, tag_trials
+from kneetune.reproduce.spec import TableSpec
 from kneetune.task.noise import NOISE_PRESETS
 from kneetune.tuners import registry
 
@@ -176,10 +178,8 @@ def fpi_table4_rows(supplemental_file: str) -> list[Row]:
     ]
 
 
-#: the tracking tables (the dHDP paper's Table III, :mod:`kneetune.reproduce.dhdp`)
-TRACK_TABLES = ("dhdp-table3", "dhdp-table3-episodic")
-PICE_TABLES = ("pice-fig4", "pice-table2", "pice-fig8")  #: kneetune.reproduce.pice
-TABLES = ("fpi-table2", "fpi-table3", "fpi-table4", *TRACK_TABLES, *PICE_TABLES)
+#: the FPI paper's tables (the other papers' tables: :mod:`kneetune.reproduce.tables`)
+FPI_TABLES = ("fpi-table2", "fpi-table3", "fpi-table4")
 
 
 def row_result(row: Row, summary: dict[str, Any]) -> dict[str, Any]:
@@ -221,10 +221,8 @@ class PlannedRun:
 def table_rows(table: str, supplemental_file: str = "", newton_prior: str | None = None) -> list[Row]:
     """The rows of ``table`` (``supplemental_file``: FPI Table IV's supplemental value;
     ``newton_prior``: the prior file of fpi-table3's "newton + prior" rows)."""
-    if table not in TABLES or table in TRACK_TABLES:
-        raise ValueError(f"table {table!r} is not one of {', '.join(t for t in TABLES if t not in TRACK_TABLES)}")
-    if table in PICE_TABLES:
-        raise ValueError(f"table {table!r} is a PICE table; its runs are planned by kneetune.reproduce.pice")
+    if table not in FPI_TABLES:
+        raise ValueError(f"table {table!r} is not one of {', '.join(FPI_TABLES)}")
     if table == "fpi-table3":
         return fpi_table3_rows(newton_prior)
     if table == "fpi-table2":
@@ -236,8 +234,6 @@ def check_row_tuners(table: str, tuners: tuple[str, ...] | None) -> None:
     """``tuners`` (a subset of a table's rows by tuner) names registered tuners of an FPI table."""
     if tuners is None:
         return
-    if table in TRACK_TABLES or table in PICE_TABLES:
-        raise ValueError(f"--tuners applies to the FPI tables, not to {table!r}")
     if not tuners:
         raise ValueError("--tuners must name at least one tuner")
     names = {row.tuner for row in table_rows(table, "", None)} | {"newton"} & set(registry.names())
@@ -273,21 +269,11 @@ def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path,
     return plan
 
 
-def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: str = "output directory",
-                tuners: tuple[str, ...] | None = None) -> int:
-    """Before any work: the table's files and every row's run directory (:func:`check_run_dir`)
-    and inputs; returns the number of trials the table holds in all (``tuners``: :func:`plan_table`)."""
+def check_fpi_table(table: str, base: ExperimentConfig, out: Path, what: str = "output directory",
+                    tuners: tuple[str, ...] | None = None) -> int:
+    """Before any work: every row's run directory (:func:`check_run_dir`) and inputs; returns the
+    number of trials the table holds in all (``tuners``: :func:`plan_table`)."""
     check_row_tuners(table, tuners)
-    out = Path(out_dir)
-    check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
-    if table in TRACK_TABLES:
-        from kneetune.reproduce.dhdp import check_track_table
-
-        return check_track_table(table, base, out, what)
-    if table in PICE_TABLES:
-        from kneetune.reproduce.pice import pice_table_trials
-
-        return pice_table_trials(table, base)
     total = 0
     for run in plan_table(table, base, out, tuners):
         if not run.table_input or Path(run.table_input).exists():
@@ -297,57 +283,26 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
     return total
 
 
-def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path,
-                   tuners: tuple[str, ...] | None = None) -> int:
+def fpi_table_finished(table: str, base: ExperimentConfig, out_dir: str | Path,
+                       tuners: tuple[str, ...] | None = None) -> int:
     """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
-    if table in TRACK_TABLES:
-        from kneetune.reproduce.dhdp import track_table_finished
-
-        return track_table_finished(out_dir)
     return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir, tuners))
 
 
-def offset_progress(report: ProgressReport | None, offset: int, total: int) -> ProgressReport | None:
-    """``report`` for one experiment among several: ``offset`` trials finished before it, ``total`` in all."""
-    if report is None:
-        return None
-    call = report
-
-    def update(finished: int, of: int) -> None:
-        del of
-        call(offset + finished, total)
-
-    return update
-
-
-def run_table(
+def run_fpi_table(
     table: str,
     base: ExperimentConfig,
-    out_dir: str | Path,
+    out: Path,
     factory: SimulatorFactory,
     *,
+    total: int,
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
     on_progress: ProgressReport | None = None,
     tuners: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) every row of ``table`` and write ``table.md``, ``table.json`` and ``table.png``.
-
-    Every row's directory and input is checked before the first trial
-    (:func:`check_table`); ``on_progress(finished, total)`` counts the table's
-    trials.  Ctrl-C raises :class:`RunInterrupted` with the trials kept.
-    ``tuners``: only these tuners' rows (the FPI tables; None: every row).
-    """
-    out = Path(out_dir)
-    total = check_table(table, base, out, tuners=tuners)
-    if table in TRACK_TABLES:
-        # the tracking tables walk continuously: a dispatched module with its own simulators
-        from kneetune.reproduce.dhdp import run_track_table
-
-        return run_track_table(table, base, out, on_trial=on_trial, on_progress=on_progress, total=total)
-    if table in PICE_TABLES:
-        from kneetune.reproduce.pice import run_pice_table
-
-        return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
+    """Run (or resume) every row of an FPI table (checked: ``total`` trials) and write
+    ``table.md``, ``table.json`` and ``table.png``; Ctrl-C raises :class:`RunInterrupted` with
+    the trials kept.  ``tuners``: only these tuners' rows (None: every row)."""
     results = []
     before = 0
     prior = newton_prior_path(out) if _newton_prior_rows(table, tuners) else None
@@ -358,7 +313,7 @@ def run_table(
             summary = run_experiment(run.config, run.run_dir, factory, on_trial=tag_trials(on_trial, run.key),
                                      on_progress=offset_progress(on_progress, before, total))
         except RunInterrupted:
-            raise RunInterrupted(out, table_finished(table, base, out, tuners), total) from None
+            raise RunInterrupted(out, fpi_table_finished(table, base, out, tuners), total) from None
         before += run.config.trials
         if run.row is not None:
             summary["run_dir"] = str(run.run_dir)
@@ -431,24 +386,6 @@ def _prior_note(path: Path, base: ExperimentConfig) -> str:
             + ("**in** the population." if inside else "held out (not in the population)."))
 
 
-def tag_trials(cb: Callable[[str, dict[str, Any]], None] | None, tag: str
-               ) -> Callable[[dict[str, Any]], None] | None:
-    """``cb(tag, summary)`` as a per-trial callback of one row (None stays None)."""
-    if cb is None:
-        return None
-    call = cb
-
-    def tagged(summary: dict[str, Any]) -> None:
-        call(tag, summary)
-
-    return tagged
-
-
-def pct(v: float) -> str:
-    """A rate as a whole percentage."""
-    return f"{100 * v:.0f} %"
-
-
 def markdown(doc: dict[str, Any]) -> str:
     """The table as Markdown, the papers' figures beside ours."""
     lines = [
@@ -514,3 +451,7 @@ def write_figure(path: Path, doc: dict[str, Any]) -> None:
     fig.tight_layout()
     write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=110))
     plt.close(fig)
+
+
+SPECS = tuple(TableSpec(name, "fpi", check_fpi_table, fpi_table_finished, run_fpi_table, markdown, write_figure,
+                        by_tuner=True) for name in FPI_TABLES)

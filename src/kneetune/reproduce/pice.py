@@ -39,7 +39,6 @@ import dataclasses
 import json
 import math
 import statistics
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,8 +46,8 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from kneetune.experiment.collect import collect
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.experiment.dataset import collect, head, validate_dataset, write_dataset
 from kneetune.experiment.stats import mean_interval, wilson_interval
 from kneetune.experiment.tune import (
     ProgressReport,
@@ -60,6 +59,8 @@ from kneetune.experiment.tune import (
 from kneetune.fileio import json_safe
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
+from kneetune.reproduce.spec import OnTrial, TableSpec
+from kneetune.task.dataset import head, validate_dataset, write_dataset
 from kneetune.tuners.pice import PICEConfig, pice_experiment
 from kneetune.tuners.pice import pretrain as pice_pretrain
 from kneetune.tuners.registry import PretrainRequest
@@ -82,7 +83,6 @@ FIG8_TARGETS = (("adult 55 kg 1.60 m", "adult", 55.0, 1.60, 1.0), ("adult 100 kg
 PAPER_TABLE2 = {"pretrained": (39, 43, 42, 28), "random": (126, 94, 111, 53), "phases_pretrained": (1, 1, 1, 1),
                 "phases_random": (4, 4, 4, 4)}
 
-OnTrial = Callable[[str, dict[str, Any]], None] | None
 
 
 @dataclass
@@ -508,3 +508,25 @@ def _plt() -> Any:
 
     return plt
 
+
+
+def _table_check(table: str, base: ExperimentConfig, out: Path, what: str, tuners: tuple[str, ...] | None) -> int:
+    del out, what, tuners
+    return pice_table_trials(table, base)
+
+
+def _table_finished(table: str, base: ExperimentConfig, out: Path, tuners: tuple[str, ...] | None) -> int:
+    """Trials finished under the table's directory (every run, counted on disk)."""
+    del table, base, tuners
+    return sum(1 for p in out.glob("**/trials/trial_[0-9][0-9][0-9][0-9].json") if p.with_suffix(".parquet").exists())
+
+
+def _table_run(table: str, base: ExperimentConfig, out: Path, factory: SimulatorFactory, *, total: int,
+         on_trial: OnTrial = None, on_progress: ProgressReport | None = None,
+         tuners: tuple[str, ...] | None = None) -> dict[str, Any]:
+    del total, tuners
+    return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
+
+
+SPECS = tuple(TableSpec(name, "pice", _table_check, _table_finished, _table_run, RUNNERS[name][1], RUNNERS[name][2])
+              for name in TABLES)

@@ -175,10 +175,10 @@ def evaluate(policy_file: str | Path, cfg: ExperimentConfig, factory: SimulatorF
              out_dir: str | Path | None = None) -> dict[str, Any]:
     """Tune ``cfg.trials`` new trials with the trained policy; the summary of ``kneetune tune``."""
     from kneetune.experiment.results import run_summary, trial_summary, write_summary
+    from kneetune.experiment.trial import run_trial
     from kneetune.experiment.tune import build_problem, build_simulator, draw_initial_table, trial_streams
     from kneetune.task.env import TuningEnv
     from kneetune.task.noise import noise_preset
-    from kneetune.task.protocol import run_trial
 
     model = load_policy(policy_file)
     sim = build_simulator(cfg, factory)

@@ -1,4 +1,4 @@
-"""The trial protocol's settings and record, and the trial loop over :class:`~kneetune.task.env.TuningEnv`.
+"""The trial protocol's settings, events and record (the trial loop is :func:`kneetune.experiment.trial.run_trial`).
 
 By default the protocol is the authors' reading (``shared/reference/authors-protocol-facts.md``):
 
@@ -16,8 +16,9 @@ success rule, all four phases reset on any violation) stays available through
 ``Bounds.duration_reference = "phase"``, ``success_criterion = "joint"`` and
 ``reset = "all"``.
 
-The trial loop (:func:`run_trial`) is ten lines over the environment, which
-owns measurement, noise, resets and success.
+The trial loop (:func:`kneetune.experiment.trial.run_trial`) is ten lines over
+the environment (:class:`~kneetune.task.env.TuningEnv`), which owns
+measurement, noise, resets and success.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,10 +35,6 @@ from numpy.typing import NDArray
 from kneetune.impedance import Impedance
 from kneetune.task.success import SuccessCriterion
 from kneetune.validate import check_flag, check_number
-
-if TYPE_CHECKING:
-    from kneetune.task.env import TuningEnv
-    from kneetune.tuners.base import Tuner
 
 Array = NDArray[np.float64]
 
@@ -160,34 +157,3 @@ class TrialRecord:
 ProgressCallback = Callable[[int, TrialRecord], None]
 
 
-def run_trial(
-    env: TuningEnv,
-    tuner: Tuner,
-    initial: Impedance,
-    rng: np.random.Generator,
-    *,
-    noise_seed: int | np.random.SeedSequence | None = None,
-    progress: ProgressCallback | None = None,
-) -> TrialRecord:
-    """One tuning trial from ``initial``: the tuner acts on each observed state and
-    learns from each measured transition until the environment ends the trial.
-
-    ``rng`` drives the tuner's exploration; the environment's noise has its own
-    generator (``noise_seed``).  Every impedance walked is inside the subject's range.
-    """
-    obs, info = env.reset(initial=initial, seed=noise_seed)
-    if progress is not None:
-        progress(env.record.cycles_run, env.record)
-    done = info["done"]
-    while not done:
-        action = tuner.act(obs, rng)
-        nxt, cost, terminated, truncated, info = env.step(action)
-        if info["learn"]:
-            tuner.observe(obs, info["action"], cost, info["next_state"])
-        if info["reset_phases"].any():
-            tuner.notify_reset(info["reset_phases"])
-        obs, done = nxt, terminated or truncated
-        if progress is not None:
-            progress(env.record.cycles_run, env.record)
-    env.record.tuner_stats = tuner.stats()
-    return env.record

@@ -85,7 +85,7 @@ from numpy.typing import NDArray
 
 from kneetune.tuners.base import N_ACTION, N_PHASES, N_STATE
 from kneetune.tuners.boxqp import box_qp
-from kneetune.tuners.registry import BuildContext, PretrainRequest, TunerSpec
+from kneetune.tuners.registry import BuildContext, TunerSpec
 
 if TYPE_CHECKING:
     from kneetune.tuners.base import Tuner
@@ -635,12 +635,6 @@ def artefacts(tuner: Tuner) -> dict[str, Any]:
     return {"model": tuner.model.to_dict()}
 
 
-def pretrain(config: NewtonConfig, request: PretrainRequest) -> dict[str, Any]:
-    from kneetune.experiment.prior import pretrain_prior
-
-    return pretrain_prior(config, request)
-
-
 SPEC = TunerSpec(
     name="newton",
     summary="joint data-driven Newton tuner: RLS model of the 8 features' response to the 12 parameters, "
@@ -650,5 +644,5 @@ SPEC = TunerSpec(
     artefacts=artefacts,
     r_x=(1.0, 1.0),
     r_u=(0.1, 0.2, 0.1),
-    pretrain=pretrain,
+    pretrain="kneetune.experiment.prior:pretrain_prior",  # runs tuning trials on a population of subjects
 )

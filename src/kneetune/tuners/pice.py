@@ -733,7 +733,7 @@ def artefacts(tuner: Tuner) -> dict[str, Any]:
 
 
 def offline_samples(data: Any, m: int, cfg: PICEConfig) -> tuple[Array, Array, Array, Array]:
-    """Phase ``m``'s dataset samples (:class:`kneetune.experiment.dataset.PhaseData`) in the
+    """Phase ``m``'s dataset samples (:class:`kneetune.task.dataset.PhaseData`) in the
     paper's units: (x, u, g, x'); ``g`` is recomputed by eq. (5) (the stored cost is in the
     collection protocol's units)."""
     sx = np.array([math.radians(cfg.peak_scale_deg), cfg.duration_scale])
@@ -750,7 +750,7 @@ def offline_samples(data: Any, m: int, cfg: PICEConfig) -> tuple[Array, Array, A
 
 
 def train_offline(data: Any, cfg: PICEConfig, seed: int, kernel: Any = None) -> list[OfflineResult]:
-    """Algorithm 1 for each phase of ``data`` (:class:`kneetune.experiment.dataset.OfflineData`),
+    """Algorithm 1 for each phase of ``data`` (:class:`kneetune.task.dataset.OfflineData`),
     from random (``initial_policy``) target policies drawn from ``seed``; admissible set
     ``|u| <= 1`` in the paper's units (``kernel``: as :func:`evaluate_policy`)."""
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
@@ -769,8 +769,8 @@ def pretrain(config: PICEConfig, request: PretrainRequest) -> dict[str, Any]:
     """``kneetune pretrain --tuner pice --data FILE...``: Algorithm 1 per phase on the datasets'
     samples; writes the policy file; returns ``{samples, iterations, converged,
     r_change_final, wall_s}``."""
-    from kneetune.experiment.dataset import read_datasets
     from kneetune.report.atomic import write_text_atomic
+    from kneetune.task.dataset import read_datasets
 
     if not request.data_files:
         raise ValueError("kneetune pretrain --tuner pice needs --data FILE.parquet (kneetune data collect)")

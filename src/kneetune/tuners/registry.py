@@ -22,7 +22,7 @@ import dataclasses
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
 
 import numpy as np
 
@@ -110,9 +110,22 @@ class TunerSpec(Generic[C]):
     """Stage-cost action weights of the tuner's paper."""
     reference: bool = False
     """A reference (uses privileged knowledge), not a tuner."""
-    pretrain: Callable[[C, PretrainRequest], dict[str, Any]] | None = None
+    pretrain: Callable[[C, PretrainRequest], dict[str, Any]] | str | None = None
     """Offline training before any online cycle (``kneetune pretrain --tuner NAME``): writes
-    ``request.out`` and returns the JSON summary the command prints; None: not offered."""
+    ``request.out`` and returns the JSON summary the command prints; None: not offered.  A
+    ``"module:function"`` names a pipeline of a higher layer, imported when it is called: a
+    pipeline that runs experiments (Newton's population prior) lives in :mod:`kneetune.experiment`,
+    which the tuners' layer does not import."""
+
+    def pretrain_hook(self) -> Callable[[C, PretrainRequest], dict[str, Any]] | None:
+        """The offline-training callable (:attr:`pretrain`, imported if it is named), or None."""
+        if isinstance(self.pretrain, str):
+            module, _, attr = self.pretrain.partition(":")
+            hook = getattr(importlib.import_module(module), attr)
+            if not callable(hook):
+                raise TypeError(f"tuner {self.name!r}: pretrain {self.pretrain!r} is not callable")
+            return cast("Callable[[C, PretrainRequest], dict[str, Any]]", hook)
+        return self.pretrain
 
     def default_config(self) -> C:
         return self.config_type()
