@@ -31,8 +31,11 @@ PRESETS = ("tutorial", "adult")
 # keys whose values name the machine, the commit or the clock, not the behaviour
 VOLATILE = {"provenance", "git_commit", "commit", "python", "platform", "host", "hostname", "created", "created_utc",
             "started", "finished", "started_utc", "finished_utc", "elapsed_s", "wall_s", "wall_time_s", "pid",
-            "versions", "timestamp", "date", "machine", "duration_s", "out", "path", "data_files", "timing",
-            "argv", "cwd"}
+            "versions", "timestamp", "date", "machine", "out", "path", "data_files", "timing",
+            "argv", "cwd",
+            # the leg run's processes run asynchronously: its tick count, compute times and the other foot's
+            # load sampled from the walker process differ from run to run of the same code
+            "ticks", "compute_us", "load_other_n"}
 
 
 def commands(out: Path) -> list[tuple[str, list[str]]]:
@@ -79,7 +82,7 @@ def _strip(value: Any) -> Any:
         return {k: _strip(v) for k, v in value.items() if k not in VOLATILE}
     if isinstance(value, list):
         return [_strip(v) for v in value]
-    if isinstance(value, str) and ("/" in value and ("snap" in value or "/tmp" in value or "/work" in value)):
+    if isinstance(value, str) and "/" in value and (value.startswith("/") or value.startswith("base/")):
         return "<path>"
     return value
 
