@@ -19,6 +19,7 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
+from kneetune.cli.tune import _resumable
 from kneetune.experiment.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS
 from kneetune.sim.registry import BackendName
 
@@ -143,7 +144,8 @@ def track(
                       f"steps {f'{st:.1f}' if st is not None else '-':>6} cycles {s['cycles_run']:4d} "
                       f"resets {s['resets']:3d} falls {s['walker_falls']}", file=sys.stderr)
 
-        summary = run_tracking(cfg, tc, out_dir, factory, policies_dir=policies, on_trial=on_trial)
+        with _resumable(out_dir):
+            summary = run_tracking(cfg, tc, out_dir, factory, policies_dir=policies, on_trial=on_trial)
         if plot is not None:
             if plot_trial >= summary["trials"]:
                 raise ValueError(f"--plot-trial {plot_trial} must be in [0, {summary['trials'] - 1}]")

@@ -16,8 +16,8 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-import kneetune
 from kneetune.phases import PHASE_NAMES
+from kneetune.report.provenance import provenance_record
 from kneetune.task.dataset import COLUMNS, DATASET_FORMAT, UNITS, Array
 
 
@@ -77,6 +77,7 @@ def collect(
     ``cfg``'s subject and protocol, trial after trial (each from the run's initial table of
     ``cfg.seed``), and return the samples as a dataset table (nothing is written)."""
     from kneetune.experiment.config import to_dict
+    from kneetune.experiment.trial import TrialContext, build_trial
     from kneetune.experiment.tune import (
         build_problem,
         build_simulator,
@@ -84,19 +85,14 @@ def collect(
         protocol_dict,
         trial_streams,
     )
-    from kneetune.task.env import TuningEnv
-    from kneetune.task.noise import noise_preset
     from kneetune.tuners import registry
-    from kneetune.tuners.registry import BuildContext
 
     if isinstance(updates, bool) or not isinstance(updates, int) or not 1 <= updates <= 1_000_000:
         raise ValueError(f"--updates {updates!r} must be an integer in [1, 1000000]")
-    if behavior != "random":
-        registry.get(behavior)  # ValueError naming the registered tuners
+    spec = None if behavior == "random" else registry.get(behavior)  # ValueError naming the registered tuners
     t0 = time.perf_counter()
     sim = build_simulator(cfg, factory)
     problem = build_problem(cfg, sim)
-    env = TuningEnv(sim, problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
     scale = problem.state_scale()
     divisor = problem.duration_divisor()
     cycle = problem.target.cycle_duration_s()
@@ -109,16 +105,15 @@ def collect(
         trial = trials
         trials += 1
         _, (_, s_tuner, s_act, s_noise) = trial_streams(cfg.seed, trial)
+        initial = draw_initial_table(cfg, sim, problem, [trial])[trial].impedance
         if behavior == "random":
-            tuner: Any = RandomBehavior(random_sd)
+            tuner, env = build_trial(TrialContext(cfg, None, sim, problem, initial, tuner=RandomBehavior(random_sd)))
             behavior_doc["settings"] = {"sd": random_sd, "distribution": "normal, clipped to |u| <= 1"}
         else:
-            spec = registry.get(behavior)
-            tuner = spec.build(cfg.settings(behavior),
-                               BuildContext(problem, np.random.default_rng(s_tuner), sim))
+            tuner, env = build_trial(TrialContext(cfg, spec, sim, problem, initial, s_tuner,
+                                                  settings=cfg.settings(behavior)))
             behavior_doc["settings"] = to_dict(cfg.settings(behavior))
         rng = np.random.default_rng(s_act)
-        initial = draw_initial_table(cfg, sim, problem, [trial])[trial].impedance
         obs, info = env.reset(initial=initial, seed=s_noise)
         done = bool(info["done"])
         update = 0
@@ -158,16 +153,10 @@ def collect(
         "noise": cfg.noise,
         "protocol": protocol_dict(cfg),
         "stage_cost": {"r_x": list(problem.stage_cost.r_x), "r_u": list(problem.stage_cost.r_u)},
-        "created": {"kneetune_version": kneetune.__version__, "git_commit": _git()},
+        "created": provenance_record(),
     }
     table = table.replace_schema_metadata({f"kneetune.{k}": json.dumps(v) for k, v in meta.items()})
     return Collection(table, trials, resets, falls, time.perf_counter() - t0)
-
-
-def _git() -> str:
-    from kneetune.report.benchmarks_md import git_commit
-
-    return git_commit()
 
 
 def _add_row(rows: dict[str, list[Any]], sample: int, trial: int, update: int, m: int, x: Array, xn: Array,

@@ -31,30 +31,27 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import kneetune
 from kneetune.experiment.config import ExperimentConfig, to_dict
+from kneetune.experiment.pool import run_in_processes
 from kneetune.experiment.results import read_trial_summary, trial_stem, trial_summary, write_trial
-from kneetune.experiment.trial import run_trial
-from kneetune.experiment.tune import protocol_dict, record_initial_table
+from kneetune.experiment.trial import TrialContext, build_trial, run_trial
+from kneetune.experiment.tune import RunInterrupted, protocol_dict, record_initial_table
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
-from kneetune.report.benchmarks_md import git_commit
+from kneetune.report.provenance import provenance_record
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
 from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
 from kneetune.task.cost import StageCost
-from kneetune.task.env import TuningEnv
 from kneetune.task.initial import InitialDraw
-from kneetune.task.noise import noise_preset
 from kneetune.task.problem import TuningProblem
 from kneetune.task.protocol import TrialRecord
 from kneetune.task.tracking import (
@@ -188,12 +185,11 @@ def run_tracking_trial(ctx: TrackingContext, index: int, initial: InitialDraw) -
     source, policy = trial_policy(ctx, index)
     if policy is not None:
         settings = dataclasses.replace(settings, policy_file=policy)
-    sim_for_build = ctx.reference_simulator() if spec.reference else None
-    tuner = spec.build(settings, BuildContext(problem=ctx.problem, rng=np.random.default_rng(s_tuner),
-                                              simulator=sim_for_build, cache=ctx.cache))
     task = ScenarioTask(ctx.sim, tc, ctx.level_intact, pool=ctx.pool, rng=np.random.default_rng(s_scen),
                         durations=cfg.measurement.durations)
-    env = TuningEnv(ctx.sim, ctx.problem, cfg.protocol, noise_preset(cfg.noise, cfg.human), task=task)
+    tuner, env = build_trial(TrialContext(cfg, spec, ctx.sim, ctx.problem, initial.impedance, s_tuner,
+                                          settings=settings, reference=ctx.reference_simulator, cache=ctx.cache,
+                                          task=task))
     falls0 = ctx.sim.falls
     rec = run_trial(env, tuner, initial.impedance, np.random.default_rng(s_act), noise_seed=s_noise)
     summary = trial_summary(index, seed, rec, initial.attempts, cfg.protocol)
@@ -283,10 +279,7 @@ def _results(ctx: TrackingContext, factory: ContinuousFactory, todo: dict[int, I
             yield i, run_tracking_trial(ctx, i, draw)
         return
     args = (ctx.cfg, ctx.tracking, factory, ctx.level_intact, ctx.pool, ctx.policies)
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=args) as pool:
-        futures = {pool.submit(_worker_run, i, d): i for i, d in todo.items()}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
+    yield from run_in_processes(workers, _worker_init, args, _worker_run, todo)
 
 
 def run_tracking(
@@ -328,11 +321,16 @@ def run_tracking(
     if todo:
         record_initial_table(out_dir, todo)
     workers = min(cfg.workers, len(todo), os.cpu_count() or 1) if todo else 1
-    for i, out in _results(ctx, factory, todo, workers):
-        write_trial(out_dir, i, out.seed, out.record, out.summary, out.artefacts)
-        done[i] = out.summary
-        if on_trial:
-            on_trial(out.summary)
+    try:
+        for i, out in _results(ctx, factory, todo, workers):
+            write_trial(out_dir, i, out.seed, out.record, out.summary, out.artefacts)
+            done[i] = out.summary
+            if on_trial:
+                on_trial(out.summary)
+    except KeyboardInterrupt:
+        # counted on disk: Ctrl-C may come between a trial's last file and its bookkeeping
+        kept = sum(read_trial_summary(out_dir, i) is not None for i in range(n_trials))
+        raise RunInterrupted(out_dir, kept, n_trials) from None
     trials = [done[i] for i in range(n_trials)]
     summary = tracking_summary(cfg, tracking, ctx.sim, trials)
     summary["run_dir"] = str(out_dir)
@@ -425,8 +423,7 @@ def _prepare(cfg: ExperimentConfig, tracking: TrackingConfig, out_dir: str | Pat
         "protocol": protocol_dict(cfg),
         "target_at_nominal": ctx.problem.target.to_dict(),
         "step": {"K_B_theta_e_per_phase": ctx.problem.max_step().tolist()},
-        "git_commit": git_commit(),
-        "kneetune_version": kneetune.__version__,
+        **provenance_record(),
     }
     scenario = {
         "level_intact": ctx.level_intact.to_dict(),

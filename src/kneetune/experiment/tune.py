@@ -36,11 +36,7 @@ import contextlib
 import json
 import math
 import os
-import signal
-import sys
-import threading
-from collections.abc import Callable, Generator, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig, to_dict
+from kneetune.experiment.pool import run_in_processes
 from kneetune.experiment.results import (
     read_trial_summary,
     run_summary,
@@ -56,7 +53,7 @@ from kneetune.experiment.results import (
     write_summary,
     write_trial,
 )
-from kneetune.experiment.trial import run_trial
+from kneetune.experiment.trial import TrialContext, build_trial, run_trial
 from kneetune.fileio import read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
@@ -64,14 +61,12 @@ from kneetune.report.provenance import provenance_record
 from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
 from kneetune.task.cost import StageCost
-from kneetune.task.env import TuningEnv
 from kneetune.task.initial import InitialDraw, initial_table
-from kneetune.task.noise import noise_preset
 from kneetune.task.problem import TuningProblem
 from kneetune.task.protocol import ProgressCallback, TrialRecord
 from kneetune.task.targets import Target, load_target_toml, reachable_target
 from kneetune.tuners import registry
-from kneetune.tuners.registry import BuildContext
+from kneetune.tuners.registry import BuildContext, TunerSpec
 
 SimulatorFactory = Callable[..., Simulator]
 """``factory(subject, start=...) -> Simulator`` (a picklable callable)."""
@@ -164,14 +159,14 @@ def run_one(
     *,
     cache: dict[str, Any] | None = None,
     progress: ProgressCallback | None = None,
+    spec: TunerSpec[Any] | None = None,
 ) -> TrialOutcome:
-    """Run trial ``index`` of ``cfg`` from ``initial`` (nothing is written)."""
+    """Run trial ``index`` of ``cfg`` from ``initial`` (nothing is written; ``spec``: the tuner's,
+    resolved once by the caller, else here)."""
     seed, (_, s_tuner, s_act, s_noise) = trial_streams(cfg.seed, index)
-    spec = registry.get(cfg.tuner)
-    ctx = BuildContext(problem=problem, rng=np.random.default_rng(s_tuner), simulator=sim,
-                       cache={} if cache is None else cache, initial=initial.impedance)
-    tuner = spec.build(cfg.settings(), ctx)
-    env = TuningEnv(sim, problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
+    spec = registry.get(cfg.tuner) if spec is None else spec
+    tuner, env = build_trial(TrialContext(cfg, spec, sim, problem, initial.impedance, s_tuner,
+                                          cache={} if cache is None else cache))
     rec = run_trial(env, tuner, initial.impedance, np.random.default_rng(s_act), noise_seed=s_noise, progress=progress)
     summary = trial_summary(index, seed, rec, initial.attempts, cfg.protocol)
     return TrialOutcome(summary, rec, spec.artefacts(tuner), seed, initial.attempts)
@@ -273,73 +268,16 @@ def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
 
 # -- executors ---------------------------------------------------------------
 _WORKER: dict[str, Any] = {}
-_PR_SET_PDEATHSIG = 1  # linux/prctl.h
-_WATCH_INTERVAL_S = 0.25
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _watch_driver(parent: int, driver: int) -> None:
-    """Exit this worker as soon as the driver is gone (reparented, or no such process)."""
-    while True:
-        if os.getppid() != parent or not _alive(driver):
-            os._exit(1)
-        threading.Event().wait(_WATCH_INTERVAL_S)
-
-
-def die_with_driver(driver: int) -> None:
-    """Make this worker process end when process ``driver`` ends, and leave Ctrl-C to the driver.
-
-    SIGINT is ignored (a terminal sends it to the whole process group; the
-    driver stops the workers itself); on Linux the kernel kills the worker
-    when its parent dies (``PR_SET_PDEATHSIG``); everywhere, a daemon thread
-    exits the worker when it is reparented or the driver no longer exists.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    parent = os.getppid()
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            import ctypes
-
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
-    if not _alive(driver) or (parent == driver and os.getppid() != driver):
-        os._exit(1)  # the driver died before the lines above
-    threading.Thread(target=_watch_driver, args=(parent, driver), name="kneetune-driver-watch", daemon=True).start()
-
-
-@contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT while workers are started, so that none starts with Python's handler
-    (they inherit the mask and unblock it after ignoring SIGINT); a Ctrl-C meanwhile is
-    delivered when the block ends."""
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def _worker_init(cfg: ExperimentConfig, factory: SimulatorFactory, driver: int) -> None:
-    die_with_driver(driver)
+def _worker_init(cfg: ExperimentConfig, factory: SimulatorFactory) -> None:
     sim = build_simulator(cfg, factory)
-    _WORKER.update(cfg=cfg, sim=sim, problem=build_problem(cfg, sim), cache={})
+    _WORKER.update(cfg=cfg, sim=sim, problem=build_problem(cfg, sim), cache={}, spec=registry.get(cfg.tuner))
 
 
 def _worker_run(index: int, initial: InitialDraw) -> TrialOutcome:
-    return run_one(_WORKER["cfg"], index, _WORKER["sim"], _WORKER["problem"], initial, cache=_WORKER["cache"])
+    return run_one(_WORKER["cfg"], index, _WORKER["sim"], _WORKER["problem"], initial, cache=_WORKER["cache"],
+                   spec=_WORKER["spec"])
 
 
 def _ray_trial(cfg: ExperimentConfig, factory: SimulatorFactory, index: int, initial: InitialDraw) -> TrialOutcome:
@@ -350,43 +288,14 @@ def _ray_trial(cfg: ExperimentConfig, factory: SimulatorFactory, index: int, ini
 
 def _run_serial(cfg: ExperimentConfig, sim: Simulator, problem: TuningProblem, todo: dict[int, InitialDraw],
                 cache: dict[str, Any]) -> Generator[tuple[int, TrialOutcome], None, None]:
+    spec = registry.get(cfg.tuner)
     for i, draw in todo.items():
-        yield i, run_one(cfg, i, sim, problem, draw, cache=cache)
-
-
-def _stop_pool(pool: ProcessPoolExecutor, futures: dict[Future[TrialOutcome], int]) -> None:
-    """Cancel the queued trials and kill the workers now (a running trial is lost, not written)."""
-    for fut in futures:
-        fut.cancel()
-    kill = getattr(pool, "kill_workers", None)  # Python >= 3.14
-    processes = [] if callable(kill) else list(getattr(pool, "_processes", {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    if callable(kill):
-        kill()
-    for p in processes:
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            p.kill()  # SIGKILL: a trial inside MuJoCo's C code ends at once
-    for p in processes:
-        with contextlib.suppress(OSError, ValueError, AttributeError, AssertionError):
-            p.join(timeout=2.0)
+        yield i, run_one(cfg, i, sim, problem, draw, cache=cache, spec=spec)
 
 
 def _run_processes(cfg: ExperimentConfig, factory: SimulatorFactory, workers: int,
                    todo: dict[int, InitialDraw]) -> Generator[tuple[int, TrialOutcome], None, None]:
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(cfg, factory, os.getpid()))
-    futures: dict[Future[TrialOutcome], int] = {}
-    completed = False
-    try:
-        with _sigint_blocked():
-            futures = {pool.submit(_worker_run, i, draw): i for i, draw in todo.items()}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
-        completed = True
-    finally:
-        if completed:
-            pool.shutdown(wait=True)
-        else:  # Ctrl-C, an error, or the driver stopped reading
-            _stop_pool(pool, futures)
+    return run_in_processes(workers, _worker_init, (cfg, factory), _worker_run, todo)
 
 
 def _run_ray(cfg: ExperimentConfig, factory: SimulatorFactory, workers: int,

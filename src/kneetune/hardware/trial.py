@@ -26,20 +26,17 @@ import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.results import trial_summary
-from kneetune.experiment.trial import run_trial
+from kneetune.experiment.trial import TrialContext, build_trial, run_trial
 from kneetune.experiment.tune import build_problem, build_subject, draw_initial_table, trial_streams
 from kneetune.hardware.direct import LegSettings, direct_walker
 from kneetune.hardware.walker import LegStopped, LegWalker
 from kneetune.impedance import Impedance
 from kneetune.subjects.model import Subject
 from kneetune.task.cost import StageCost
-from kneetune.task.env import TuningEnv
-from kneetune.task.noise import noise_preset
 from kneetune.task.problem import TuningProblem
 from kneetune.task.protocol import TrialRecord
 from kneetune.task.targets import Target, load_target_toml
 from kneetune.tuners import registry
-from kneetune.tuners.registry import BuildContext
 
 
 def leg_tuners() -> tuple[str, ...]:
@@ -110,9 +107,8 @@ def run_leg_trial(cfg: ExperimentConfig, setup: TrialSetup, walker: LegWalker) -
     s_tuner, s_act, s_noise = setup.streams
     # the leg starts from the initial impedance and knows it (the black-box tuners' search box, Newton's
     # impedance offset clipped at the admissible range as the environment clips it)
-    ctx = BuildContext(setup.problem, np.random.default_rng(s_tuner), initial=setup.initial)
-    tuner = registry.get(cfg.tuner).build(cfg.settings(), ctx)
-    env = TuningEnv(walker, setup.problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
+    tuner, env = build_trial(TrialContext(cfg, registry.get(cfg.tuner), walker, setup.problem, setup.initial,
+                                          s_tuner))
     try:
         rec = run_trial(env, tuner, setup.initial, np.random.default_rng(s_act), noise_seed=s_noise)
     except LegStopped as exc:

@@ -175,10 +175,8 @@ def evaluate(policy_file: str | Path, cfg: ExperimentConfig, factory: SimulatorF
              out_dir: str | Path | None = None) -> dict[str, Any]:
     """Tune ``cfg.trials`` new trials with the trained policy; the summary of ``kneetune tune``."""
     from kneetune.experiment.results import run_summary, trial_summary, write_summary
-    from kneetune.experiment.trial import run_trial
+    from kneetune.experiment.trial import TrialContext, build_trial, run_trial
     from kneetune.experiment.tune import build_problem, build_simulator, draw_initial_table, trial_streams
-    from kneetune.task.env import TuningEnv
-    from kneetune.task.noise import noise_preset
 
     model = load_policy(policy_file)
     sim = build_simulator(cfg, factory)
@@ -187,9 +185,8 @@ def evaluate(policy_file: str | Path, cfg: ExperimentConfig, factory: SimulatorF
     per = []
     for i in range(cfg.trials):
         seed, (_, _, s_act, s_noise) = trial_streams(cfg.seed, i)
-        env = TuningEnv(sim, problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
-        rec = run_trial(env, PolicyTuner(model), draws[i].impedance, np.random.default_rng(s_act),
-                        noise_seed=s_noise)
+        tuner, env = build_trial(TrialContext(cfg, None, sim, problem, draws[i].impedance, tuner=PolicyTuner(model)))
+        rec = run_trial(env, tuner, draws[i].impedance, np.random.default_rng(s_act), noise_seed=s_noise)
         per.append(trial_summary(i, seed, rec, draws[i].attempts, cfg.protocol))
     summary = run_summary("sb3", sim.subject.name, sim.backend, cfg.noise, per, cfg.protocol)
     summary["label"] = "sb3"
