@@ -14,6 +14,7 @@ from kneetune.cli.main import app
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.tune import run_experiment
 from kneetune.reproduce.tables import run_table
+from kneetune.tuners import registry
 from tests.tuning.fakes import fake_factory
 
 
@@ -25,7 +26,9 @@ def _base(**kw: object) -> ExperimentConfig:
 def test_fpi_table3_has_every_condition_and_resumes(tmp_path: Path) -> None:
     doc = run_table("fpi-table3", _base(), tmp_path, fake_factory)
     noises = {(r["tuner"], r["noise"]) for r in doc["rows"] if r["criterion"] == "phase"}
-    for tuner in ("fpi", "dhdp", "newton", "cmaes", "bo"):
+    with_rows = [n for n in registry.names() if "fpi-table3" in registry.get(n).tables]
+    assert {"fpi", "dhdp", "newton", "cmaes", "bo"} <= set(with_rows)
+    for tuner in with_rows:
         for noise in ("none", "sensor5", "sensor10", "actuator5", "actuator10", "human"):
             assert (tuner, noise) in noises
     prior_rows = [r for r in doc["rows"] if r["label"] == "newton + prior"]

@@ -44,25 +44,10 @@ class TunerTiming:
     thread waited for a core (on a loaded machine the wall-clock maximum is mostly that wait)."""
 
 
-def _with(**kw: Any) -> Callable[[Any], Any]:
-    return lambda c: dataclasses.replace(c, **kw)
-
-
-#: (label, tuner, settings transform) of the timed tuners
-TIMED: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
-    ("fpi-batch-adaptive", "fpi", _with(mode="batch")),
-    ("fpi-incremental", "fpi", _with(mode="incremental")),
-    ("fpi-incremental-per", "fpi", _with(mode="incremental", prioritized=True)),
-    ("dhdp", "dhdp", lambda c: c),
-    ("pice-online", "pice", lambda c: c),
-    ("gpi", "gpi", lambda c: c),
-    ("gpi-numpy", "gpi", _with(networks="numpy")),
-    ("nfqca", "nfqca", lambda c: c),
-    ("nfqca-numpy", "nfqca", _with(networks="numpy")),
-    ("newton", "newton", lambda c: c),
-    ("newton-joint", "newton", _with(structure="joint")),
-    ("newton-phase", "newton", _with(structure="phase")),
-)
+def timed() -> tuple[tuple[str, str, Callable[[Any], Any]], ...]:
+    """(label, tuner, settings transform) of the timed tuners: every registered tuner's bench
+    variants (its spec's ``bench``), in registration order."""
+    return tuple((label, name, transform) for name in registry.names() for label, transform in registry.get(name).bench)
 
 
 def _synthetic_problem() -> TuningProblem:
@@ -102,7 +87,7 @@ def time_tuners(updates: int = 400, seed: int = 0) -> list[TunerTiming]:
         raise ValueError(f"updates = {updates!r} must be an integer >= 1")
     problem = _synthetic_problem()
     out = []
-    for label, name, transform in TIMED:
+    for label, name, transform in timed():
         spec = registry.get(name)
         # untimed first, so that the timed updates leave out loading compiled kernels (once per process)
         _drive(spec, transform(spec.default_config()), problem, seed, WARMUP_UPDATES)

@@ -89,8 +89,6 @@ FPI_TABLE3: dict[tuple[str, str], PaperFigure] = {
     ("dhdp", "sensor5"): _pf(22, 326), ("dhdp", "sensor10"): _pf(21, 342), ("dhdp", "human"): _pf(21, 355.5, _TF),
 }
 
-#: tuners named by FPI Table III, then kneetune's own and the black-box baselines (rows where registered)
-TABLE3_TUNERS = ("fpi", "gpi", "nfqca", "dhdp", "newton", "cmaes", "bo")
 #: simulated subjects of the Newton prior that ``fpi-table3`` learns before its "newton + prior" rows
 #: (the tutorial and 9 adults drawn from run seed + 1000: never the default adult, which is held out)
 TABLE3_PRIOR_POPULATION = 10
@@ -129,23 +127,24 @@ def _prior(prior_file: str) -> Callable[[ExperimentConfig], ExperimentConfig]:
     return apply
 
 
-def _dhdp_adaptive(c: ExperimentConfig) -> ExperimentConfig:
-    """dHDP with the authors' adaptive action magnitude: a 10 % step scaled by f in [0.01, 1]."""
-    c = c.with_settings("dhdp", dataclasses.replace(c.settings("dhdp"), adaptive_action=True))
-    return dataclasses.replace(c, step=dataclasses.replace(c.step, basis="reference", fraction=0.10))
+def table3_tuners() -> tuple[str, ...]:
+    """The registered tuners with rows in ``fpi-table3`` (their specs say so): those the FPI
+    paper's Table III reports, in its order, then the others in registration order."""
+    with_rows = [n for n in registry.names() if "fpi-table3" in registry.get(n).tables]
+    in_paper = [n for n in dict.fromkeys(t for t, _ in FPI_TABLE3) if n in with_rows]
+    return (*in_paper, *(n for n in with_rows if n not in in_paper))
 
 
 def fpi_table3_rows(newton_prior: str | None = None) -> list[Row]:
     """The rows of ``fpi-table3``; with ``newton_prior`` (a prior file) also "newton + prior" rows."""
     rows: list[Row] = []
-    for tuner in TABLE3_TUNERS:
-        if tuner not in registry.names():
-            continue
+    for tuner in table3_tuners():
         for noise in NOISE_PRESETS:
             rows.append(Row(f"{tuner}-{noise}", tuner, noise, tuner, paper=FPI_TABLE3.get((tuner, noise))))
         rows.append(Row(f"{tuner}-none-joint", tuner, "none", f"{tuner} (joint rule)", _joint))
-        if tuner == "dhdp":
-            rows.append(Row("dhdp-none-adaptive", "dhdp", "none", "dhdp (adaptive action)", _dhdp_adaptive))
+        for extra in registry.get(tuner).table_rows:
+            if extra.table == "fpi-table3":
+                rows.append(Row(extra.key, tuner, extra.noise, extra.label, extra.overrides))
         if tuner == "newton" and newton_prior is not None:
             for noise in NOISE_PRESETS:
                 rows.append(Row(f"newton-prior-{noise}", "newton", noise, "newton + prior", _prior(newton_prior)))

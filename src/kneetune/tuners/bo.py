@@ -112,4 +112,5 @@ SPEC = TunerSpec(
     summary="baseline: Bayesian optimisation (optuna TPE) over the 12 parameters, one walked impedance per update",
     config_type=BOConfig,
     build=build,
+    tables=("fpi-table3",),
 )

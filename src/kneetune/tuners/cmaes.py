@@ -110,4 +110,5 @@ SPEC = TunerSpec(
     summary="baseline: CMA-ES (pycma) over the 12 parameters, one walked impedance per update",
     config_type=CMAESConfig,
     build=build,
+    tables=("fpi-table3",),
 )

@@ -37,6 +37,7 @@ u_{k-1})`` is re-evaluated with the current weights.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -46,7 +47,7 @@ from numpy.typing import NDArray
 
 from kneetune.tuners.base import PerPhaseTuner, Tuner
 from kneetune.tuners.policy import POLICY_ARTEFACT, load_policy, policy_document
-from kneetune.tuners.registry import BuildContext, TunerSpec
+from kneetune.tuners.registry import BuildContext, TableRow, TunerSpec
 from kneetune.validate import check_flag, check_integer, check_number
 
 Array = NDArray[np.float64]
@@ -269,6 +270,13 @@ def artefacts(tuner: Tuner) -> dict[str, Any]:
     return {POLICY_ARTEFACT: policy_document("dhdp", [lr.policy() for lr in learners])}
 
 
+def adaptive_action_row(c: Any) -> Any:
+    """The FPI paper's Table III row of dHDP with the authors' adaptive action magnitude (an experiment
+    config -> config): a 10 % step scaled by f in [0.01, 1]."""
+    c = c.with_settings("dhdp", dataclasses.replace(c.settings("dhdp"), adaptive_action=True))
+    return dataclasses.replace(c, step=dataclasses.replace(c.step, basis="reference", fraction=0.10))
+
+
 SPEC = TunerSpec(
     name="dhdp",
     summary="direct heuristic dynamic programming actor-critic (Wu et al., JAS 2022; Wen et al. 2017)",
@@ -278,4 +286,7 @@ SPEC = TunerSpec(
     check_inputs=check_inputs,
     r_x=(1.0, 1.0),
     r_u=(0.1, 0.1, 0.1),
+    bench=(("dhdp", lambda c: c),),
+    tables=("fpi-table3",),
+    table_rows=(TableRow("fpi-table3", "dhdp-none-adaptive", "none", "dhdp (adaptive action)", adaptive_action_row),),
 )

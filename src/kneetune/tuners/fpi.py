@@ -88,6 +88,7 @@ All quantities are in the scaled units of :mod:`kneetune.tuners`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -736,4 +737,8 @@ SPEC = TunerSpec(
     resolve=resolve,
     r_x=(1.0, 1.0),
     r_u=PAPER_R_U,
+    bench=(("fpi-batch-adaptive", lambda c: dataclasses.replace(c, mode="batch")),
+           ("fpi-incremental", lambda c: dataclasses.replace(c, mode="incremental")),
+           ("fpi-incremental-per", lambda c: dataclasses.replace(c, mode="incremental", prioritized=True))),
+    tables=("fpi-table3",),
 )

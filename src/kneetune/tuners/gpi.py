@@ -35,6 +35,7 @@ exploration ``exploration_sd`` on the action (the walker is deterministic).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Callable
@@ -243,4 +244,6 @@ SPEC = TunerSpec(
     build=build,
     r_x=(1.0, 1.0),
     r_u=(0.1, 0.2, 0.1),
+    bench=(("gpi", lambda c: c), ("gpi-numpy", lambda c: dataclasses.replace(c, networks="numpy"))),
+    tables=("fpi-table3",),
 )

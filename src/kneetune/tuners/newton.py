@@ -75,6 +75,7 @@ innovation variance; the trial starts from it (and the configured
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from enum import StrEnum
@@ -645,4 +646,7 @@ SPEC = TunerSpec(
     r_x=(1.0, 1.0),
     r_u=(0.1, 0.2, 0.1),
     pretrain="kneetune.experiment.prior:pretrain_prior",  # runs tuning trials on a population of subjects
+    bench=(("newton", lambda c: c), ("newton-joint", lambda c: dataclasses.replace(c, structure="joint")),
+           ("newton-phase", lambda c: dataclasses.replace(c, structure="phase"))),
+    tables=("fpi-table3",),
 )

@@ -25,6 +25,7 @@ walker is deterministic).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Callable
@@ -195,4 +196,6 @@ SPEC = TunerSpec(
     build=build,
     r_x=(1.0, 1.0),
     r_u=(0.1, 0.2, 0.1),
+    bench=(("nfqca", lambda c: c), ("nfqca-numpy", lambda c: dataclasses.replace(c, networks="numpy"))),
+    tables=("fpi-table3",),
 )

@@ -806,4 +806,5 @@ SPEC = TunerSpec(
     r_x=(1.0, 0.5),
     r_u=(0.01, 0.01, 0.01),
     pretrain=pretrain,
+    bench=(("pice-online", lambda c: c),),
 )

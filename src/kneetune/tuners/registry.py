@@ -5,14 +5,16 @@ point (``"module:ATTRIBUTE"``) imported lazily on first use, so the
 registry itself imports no tuner.  A spec carries the tuner's config
 dataclass (the TOML table ``[<name>]`` of an experiment config), its
 builder, the artefacts saved with each trial (FPI's value functions, a
-learnt model, ...) and the stage-cost weights of its paper.  Config,
-experiment, benchmark and CLI look tuners up here and never switch on their
-names.
+learnt model, ...), the stage-cost weights of its paper, the variants the
+benchmark times, its rows in the paper tables and its offline training.
+Config, experiment, benchmark, tables and CLI look tuners up here and never
+switch on their names.
 
-Adding a tuner (docs/tuning.md, "Adding a tuner"): write one module with a
-frozen config dataclass, a builder ``(config, BuildContext) -> Tuner`` and a
-``SPEC = TunerSpec(...)``, and add one line to :data:`ENTRY_POINTS` (or call
-:func:`register` from your own package).  :mod:`kneetune.validate` checks a
+Adding a tuner (docs/architecture.md, "Adding a tuner"): write one module with
+a frozen config dataclass, a builder ``(config, BuildContext) -> Tuner`` and a
+``SPEC = TunerSpec(...)``, and add one line to :data:`ENTRY_POINTS`; another
+package declares ``NAME = "package.module:SPEC"`` in the entry-point group
+``kneetune.tuners`` (or calls :func:`register`).  :mod:`kneetune.validate` checks a
 config's fields (ValueError naming the field, its value and its range).
 """
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.metadata
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
@@ -88,6 +91,22 @@ class PretrainRequest:
 
 
 @dataclass(frozen=True)
+class TableRow:
+    """A row a tuner adds to a paper table beside its standard rows (the table module runs it)."""
+
+    table: str
+    """The table (``kneetune reproduce NAME``)."""
+    key: str
+    """The row's directory name and id."""
+    noise: str
+    """The noise condition."""
+    label: str
+    """What the table prints in the tuner column."""
+    overrides: Callable[[Any], Any]
+    """The row's experiment config from the table's (an ``ExperimentConfig`` -> ``ExperimentConfig``)."""
+
+
+@dataclass(frozen=True)
 class TunerSpec(Generic[C]):
     """A registered tuner."""
 
@@ -110,6 +129,13 @@ class TunerSpec(Generic[C]):
     """Stage-cost action weights of the tuner's paper."""
     reference: bool = False
     """A reference (uses privileged knowledge), not a tuner."""
+    bench: tuple[tuple[str, Callable[[C], C]], ...] = ()
+    """The variants ``kneetune bench tuners`` times: (label, config from the default config)."""
+    tables: tuple[str, ...] = ()
+    """Paper tables with the tuner's standard rows (``fpi-table3``: one per noise condition and a
+    joint-rule row); the tables iterate the registry for them."""
+    table_rows: tuple[TableRow, ...] = ()
+    """Further rows of the tuner in paper tables (dHDP's adaptive action in ``fpi-table3``)."""
     pretrain: Callable[[C, PretrainRequest], dict[str, Any]] | str | None = None
     """Offline training before any online cycle (``kneetune pretrain --tuner NAME``): writes
     ``request.out`` and returns the JSON summary the command prints; None: not offered.  A
@@ -155,27 +181,48 @@ ENTRY_POINTS: dict[str, str] = {
 _LOADED: dict[str, TunerSpec[Any]] = {}
 
 
+#: the entry-point group through which installed packages add tuners (``name = "package.module:SPEC"``)
+GROUP = "kneetune.tuners"
+_DISCOVERED: list[bool] = []
+
+
+def _discover() -> None:
+    """Add the tuners of installed distributions (entry-point group :data:`GROUP`) once; a name
+    kneetune already has keeps its own entry point."""
+    if _DISCOVERED:
+        return
+    _DISCOVERED.append(True)
+    for ep in importlib.metadata.entry_points(group=GROUP):
+        ENTRY_POINTS.setdefault(ep.name, ep.value)
+
+
 def register(name: str, entry_point: str) -> None:
     """Add a tuner under ``name`` (ValueError if the name is taken)."""
+    _discover()
     if name in ENTRY_POINTS:
         raise ValueError(f"tuner {name!r} is already registered ({ENTRY_POINTS[name]})")
     ENTRY_POINTS[name] = entry_point
 
 
 def names() -> tuple[str, ...]:
-    """Registered tuner names, in registration order."""
+    """Registered tuner names, in registration order (kneetune's, then installed packages')."""
+    _discover()
     return tuple(ENTRY_POINTS)
 
 
 def get(name: str) -> TunerSpec[Any]:
-    """The spec of ``name``; ValueError naming the registered tuners otherwise."""
+    """The spec of ``name``; ValueError naming the registered tuners otherwise.  A tuner is known
+    by the name it is registered under (its entry point's name), whatever its spec calls it."""
+    _discover()
     if name not in ENTRY_POINTS:
         raise ValueError(f"tuner {name!r} is not one of {', '.join(ENTRY_POINTS)}")
     if name not in _LOADED:
         module, _, attr = ENTRY_POINTS[name].partition(":")
         spec = getattr(importlib.import_module(module), attr)
-        if not isinstance(spec, TunerSpec) or spec.name != name:
-            raise TypeError(f"entry point {ENTRY_POINTS[name]!r} is not the TunerSpec of {name!r}")
+        if not isinstance(spec, TunerSpec):
+            raise TypeError(f"entry point {ENTRY_POINTS[name]!r} of tuner {name!r} is not a TunerSpec")
+        if spec.name != name:
+            spec = dataclasses.replace(spec, name=name)
         if not dataclasses.is_dataclass(spec.config_type):
             raise TypeError(f"tuner {name!r}: config_type must be a dataclass")
         _LOADED[name] = spec
