@@ -1,8 +1,16 @@
-"""Backends by name, imported lazily (a missing engine names the extra to install)."""
+"""Physics engines by name, imported lazily (a missing engine names the extra to install).
+
+An engine is an :class:`EngineSpec`: its name, the package it needs (and the
+extra that brings it) and its :class:`~kneetune.sim.physics.Physics` class as
+``"module:Class"``.  A new engine is one module with a ``Physics`` class and one
+line in :data:`ENGINES`; ``--backend`` offers every registered engine.
+"""
 
 from __future__ import annotations
 
-from typing import Literal, get_args
+import importlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal, cast
 
 from kneetune.extras import import_optional, is_installed, require
 from kneetune.sim.physics import Physics
@@ -10,26 +18,47 @@ from kneetune.sim.results import EpisodeStart
 from kneetune.sim.runner import LoopChoice, WalkingSimulator
 from kneetune.subjects.model import Subject
 
-BackendName = Literal["mujoco", "opensim"]
-BACKENDS: tuple[str, ...] = get_args(BackendName)
+
+@dataclass(frozen=True)
+class EngineSpec:
+    """A registered physics engine."""
+
+    name: str
+    package: str
+    """The Python package the engine needs."""
+    extra: str | None
+    """The extra of pyproject.toml that brings it (None: the base install)."""
+    physics: str
+    """``"module:Class"`` of its :class:`~kneetune.sim.physics.Physics` (``Class(subject)``)."""
+
+
+#: name -> engine, in the order ``--backend`` lists them (the first is the default)
+ENGINES: dict[str, EngineSpec] = {
+    "mujoco": EngineSpec("mujoco", "mujoco", None, "kneetune.sim.mujoco_backend:MujocoPhysics"),
+    "opensim": EngineSpec("opensim", "opensim", "opensim", "kneetune.sim.opensim_backend:OpenSimPhysics"),
+}
+BACKENDS: tuple[str, ...] = tuple(ENGINES)
+if TYPE_CHECKING:
+    BackendName = str
+else:
+    BackendName = Literal[BACKENDS]  # the --backend choices: every registered engine
 #: the Python package each backend needs, and the extra of pyproject.toml that brings it (None: base install)
-BACKEND_PACKAGES: dict[str, tuple[str, str | None]] = {"mujoco": ("mujoco", None), "opensim": ("opensim", "opensim")}
-DEFAULT_BACKEND = "mujoco"
+BACKEND_PACKAGES: dict[str, tuple[str, str | None]] = {e.name: (e.package, e.extra) for e in ENGINES.values()}
+DEFAULT_BACKEND = BACKENDS[0]
+
+
+def _engine(backend: str) -> EngineSpec:
+    if backend not in ENGINES:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
+    return ENGINES[backend]
 
 
 def make_physics(backend: str, subject: Subject) -> Physics:
     """The physics of ``subject`` on ``backend``, imported lazily."""
-    if backend not in BACKEND_PACKAGES:
-        raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
-    module, extra = BACKEND_PACKAGES[backend]
-    import_optional(module, extra=extra, needed_for=f"the {backend} backend")
-    if backend == "opensim":
-        from kneetune.sim.opensim_backend import OpenSimPhysics
-
-        return OpenSimPhysics(subject)
-    from kneetune.sim.mujoco_backend import MujocoPhysics
-
-    return MujocoPhysics(subject)
+    engine = _engine(backend)
+    import_optional(engine.package, extra=engine.extra, needed_for=f"the {backend} backend")
+    module, _, attr = engine.physics.partition(":")
+    return cast(Physics, getattr(importlib.import_module(module), attr)(subject))
 
 
 def make_simulator(
@@ -48,13 +77,11 @@ def make_simulator(
 
 def backend_available(backend: str) -> bool:
     """Whether ``backend``'s engine is installed (checked without importing it)."""
-    return backend in BACKEND_PACKAGES and is_installed(BACKEND_PACKAGES[backend][0])
+    return backend in ENGINES and is_installed(ENGINES[backend].package)
 
 
 def require_backend(backend: str) -> None:
     """Before any work: ValueError for an unknown backend, :class:`~kneetune.extras.MissingExtraError`
     naming the extra for one that is not installed."""
-    if backend not in BACKEND_PACKAGES:
-        raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
-    module, extra = BACKEND_PACKAGES[backend]
-    require(module, extra=extra, needed_for=f"the {backend} backend")
+    engine = _engine(backend)
+    require(engine.package, extra=engine.extra, needed_for=f"the {backend} backend")
