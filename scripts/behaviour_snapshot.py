@@ -77,9 +77,14 @@ def record(out: Path, only: list[str]) -> int:
     return 1 if failed else 0
 
 
+#: the fields of a provenance record (kneetune.report.provenance), left out wherever a record holds git_commit
+PROVENANCE = {"kneetune_version", "git_commit", "git_dirty", "source"}
+
+
 def _strip(value: Any) -> Any:
     if isinstance(value, dict):
-        return {k: _strip(v) for k, v in value.items() if k not in VOLATILE}
+        drop = VOLATILE | (PROVENANCE if "git_commit" in value else set())
+        return {k: _strip(v) for k, v in value.items() if k not in drop}
     if isinstance(value, list):
         return [_strip(v) for v in value]
     if isinstance(value, str) and "/" in value and (value.startswith("/") or value.startswith("base/")):
@@ -99,10 +104,18 @@ def _normal(path: Path) -> bytes:
             return "\n".join(lines).encode()
     if path.suffix == ".parquet":
         table = pq.read_table(path)
-        meta = {k: v for k, v in (table.schema.metadata or {}).items() if not k.startswith(b"kneetune.provenance")}
-        table = table.replace_schema_metadata(meta)
+        meta = {}
+        for k, v in (table.schema.metadata or {}).items():
+            key = k.decode()
+            if key in ("kneetune.created", "kneetune.provenance", "pandas", "ARROW:schema"):
+                continue  # the dataset's provenance record; arrow's own
+            try:
+                meta[key] = _strip(json.loads(v))
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                meta[key] = repr(v)
         keep = [c for c in table.column_names if c not in VOLATILE]
-        return json.dumps(table.select(keep).to_pydict(), sort_keys=True, default=repr).encode()
+        doc = {"metadata": meta, "columns": table.select(keep).to_pydict()}
+        return json.dumps(doc, sort_keys=True, default=repr).encode()
     if path.name == ".lock":
         return b""
     return path.read_bytes()
