@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.report.benchmarks_md import section_preamble, update_section
+from kneetune.task.observation import N_ACTION
 from kneetune.tuners import pice
 from kneetune.tuners.pice import PICEConfig
 
@@ -71,7 +72,7 @@ def synthetic_samples(samples: int, seed: int) -> list[tuple[Any, Any, Any, Any]
 def _train(phases: list[tuple[Any, Any, Any, Any]], cfg: PICEConfig, seed: int,
            kernel: Any) -> tuple[float, list[pice.OfflineResult]]:
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
-    box = np.ones(pice.N_ACTION)
+    box = np.ones(N_ACTION)
     t0 = time.perf_counter()
     res = [pice.offline_pice(x, u, g, xn, cfg, pice.initial_matrix(cfg, rngs[m]), -box, box, kernel)
            for m, (x, u, g, xn) in enumerate(phases)]

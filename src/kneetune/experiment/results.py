@@ -36,6 +36,7 @@ import pyarrow.parquet as pq
 from kneetune.fileio import json_safe, read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
+from kneetune.task.observation import STATE_SHAPE
 from kneetune.task.protocol import ProtocolConfig, TrialRecord
 from kneetune.task.success import criteria_cycles
 
@@ -106,7 +107,7 @@ def record_table(index: int, seed: int, rec: TrialRecord) -> pa.Table:
     }
     pe = np.array(rec.peak_error_rad).reshape(n, 4)
     de = np.array(rec.duration_error_frac).reshape(n, 4)
-    st = np.array(rec.state).reshape(n, 4, 2)
+    st = np.array(rec.state).reshape(n, *STATE_SHAPE)
     ac = np.array(rec.action).reshape(n, 4, 3)
     co = np.array(rec.cost).reshape(n, 4)
     im = np.array(rec.impedance).reshape(n, 4, 3)

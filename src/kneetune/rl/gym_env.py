@@ -25,6 +25,7 @@ on MuJoCo with the default protocol; ``config=ExperimentConfig(...)`` (or
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import Any
 
@@ -40,6 +41,7 @@ from kneetune.sim.simulator import Simulator
 from kneetune.task.env import TuningEnv
 from kneetune.task.initial import draw_initial
 from kneetune.task.noise import noise_preset
+from kneetune.task.observation import ACTION_SHAPE, STATE_SHAPE
 
 __all__ = ["ENV_ID", "OBS_LIMIT", "ImpedanceTuningEnv"]
 
@@ -73,8 +75,9 @@ class ImpedanceTuningEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self.sim = simulator or build_simulator(cfg, _default_factory(cfg.backend))
         self.problem = build_problem(cfg, self.sim)
         self.env = TuningEnv(self.sim, self.problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
-        self.observation_space = gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(8,), dtype=np.float64)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(12,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(math.prod(STATE_SHAPE),),
+                                                dtype=np.float64)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(math.prod(ACTION_SHAPE),), dtype=np.float32)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -92,7 +95,7 @@ class ImpedanceTuningEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
-        u = np.asarray(action, dtype=float).reshape(4, 3)
+        u = np.asarray(action, dtype=float).reshape(ACTION_SHAPE)
         obs, cost, terminated, truncated, info = self.env.step(u)
         return self._obs(obs, info), -float(np.sum(cost)), terminated, truncated, info
 

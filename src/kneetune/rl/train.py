@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.tune import SimulatorFactory
-from kneetune.tuners.base import N_ACTION, N_PHASES
+from kneetune.task.observation import N_ACTION, N_PHASES
 
 Array = NDArray[np.float64]
 ALGOS = ("sac", "ppo")

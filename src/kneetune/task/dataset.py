@@ -68,6 +68,7 @@ from numpy.typing import NDArray
 
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic
+from kneetune.task.observation import ACTION_NAMES
 
 Array = NDArray[np.float64]
 
@@ -84,9 +85,7 @@ COLUMNS: dict[str, tuple[pa.DataType, str, tuple[float, float] | None]] = {
     "phase_index": (pa.int8(), "1", (0, 3)),
     "peak_error_rad": (_F, "rad", (-math.pi / 2, math.pi / 2)),
     "duration_error_frac": (_F, "1", (-1.0, 1.0)),
-    "u_K": (_F, "1", (-1.0, 1.0)),
-    "u_B": (_F, "1", (-1.0, 1.0)),
-    "u_theta_e": (_F, "1", (-1.0, 1.0)),
+    **{f"u_{name}": (_F, "1", (-1.0, 1.0)) for name in ACTION_NAMES},  # the scaled action, per component
     "step_K_nm_per_rad": (_F, "N m/rad", (0.0, 1e6)),
     "step_B_nms_per_rad": (_F, "N m s/rad", (0.0, 1e6)),
     "step_theta_e_rad": (_F, "rad", (0.0, math.pi / 2)),

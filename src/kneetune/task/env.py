@@ -48,6 +48,7 @@ from kneetune.features import GaitCycle, KneeFeatures
 from kneetune.impedance import Impedance
 from kneetune.sim.simulator import Simulator
 from kneetune.task.noise import NoiseModel, NoiseSpec
+from kneetune.task.observation import ACTION_SHAPE, STATE_SHAPE
 from kneetune.task.problem import TuningProblem
 from kneetune.task.protocol import (
     EVENT_FALL,
@@ -99,7 +100,7 @@ class _Trial:
     noise: NoiseModel
     success: SuccessTracker
     record: TrialRecord
-    obs: Array = field(default_factory=lambda: np.full((4, 2), math.nan))
+    obs: Array = field(default_factory=lambda: np.full(STATE_SHAPE, math.nan))
     partial_reset_last: bool = False
     done: bool = False
 
@@ -168,8 +169,8 @@ class TuningEnv:
             raise RuntimeError("the trial is over: call reset() to start a new one")
         problem, rec = self.problem, t.record
         u = np.array(action, dtype=float)
-        if u.shape != (4, 3):
-            raise ValueError(f"action must have shape (4, 3), got {u.shape}")
+        if u.shape != ACTION_SHAPE:
+            raise ValueError(f"action must have shape {ACTION_SHAPE}, got {u.shape}")
         bad = ~np.all(np.isfinite(u), axis=1)
         if bad.any():
             rec.tuner_failures += 1
@@ -278,14 +279,14 @@ class TuningEnv:
             rec.rendered_impedance.append(np.full(12, math.nan) if got is None or fell
                                           else np.asarray(got, dtype=float))
         rec.event.append(event)
-        rec.action.append(np.full((4, 3), math.nan))
+        rec.action.append(np.full(ACTION_SHAPE, math.nan))
         rec.cost.append(np.full(4, math.nan))
         rec.reset_phases.append(np.zeros(4, dtype=bool))
         if self.task is not None:
             rec.target_peak_rad.append(_NAN4.copy() if target is None else target.peaks())
             rec.target_duration_s.append(_NAN4.copy() if target is None else target.durations())
         if fell:
-            x = np.full((4, 2), math.nan)
+            x = np.full(STATE_SHAPE, math.nan)
             rec.peak_error_rad.append(_NAN4.copy())
             rec.duration_error_frac.append(_NAN4.copy())
             rec.state.append(x)

@@ -116,8 +116,8 @@ class TrialRecord:
     rendered_impedance: list[Array] = field(default_factory=list)
     peak_error_rad: list[Array] = field(default_factory=list)  #: (4,) true (noise-free) features
     duration_error_frac: list[Array] = field(default_factory=list)  #: (4,) fraction of the duration reference
-    state: list[Array] = field(default_factory=list)  #: (4, 2) observed scaled state
-    action: list[Array] = field(default_factory=list)  #: (4, 3) scaled action commanded after this update
+    state: list[Array] = field(default_factory=list)  #: observed scaled state (STATE_SHAPE)
+    action: list[Array] = field(default_factory=list)  #: scaled action commanded after this update (ACTION_SHAPE)
     cost: list[Array] = field(default_factory=list)  #: (4,)
     inside: list[bool] = field(default_factory=list)  #: all four phases inside the tolerance
     phase_inside: list[NDArray[np.bool_]] = field(default_factory=list)  #: (4,)

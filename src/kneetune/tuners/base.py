@@ -25,10 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.sim.simulator import PhaseLearner
-
-N_STATE = 2
-N_ACTION = 3
-N_PHASES = 4
+from kneetune.task.observation import N_ACTION, N_PHASES, N_STATE
 
 
 @runtime_checkable

@@ -39,8 +39,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance
+from kneetune.task.observation import N_ACTION, N_PHASES, N_STATE
 from kneetune.task.problem import TuningProblem
-from kneetune.tuners.base import N_ACTION, N_PHASES, N_STATE
 
 Array = NDArray[np.float64]
 N_Z = N_PHASES * N_STATE

@@ -84,7 +84,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kneetune.tuners.base import N_ACTION, N_PHASES, N_STATE
+from kneetune.task.observation import N_ACTION, N_PHASES, N_STATE
 from kneetune.tuners.boxqp import box_qp
 from kneetune.tuners.registry import BuildContext, TunerSpec
 

@@ -83,13 +83,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from kneetune.task.observation import N_ACTION, N_STATE
 from kneetune.tuners.base import PerPhaseTuner, Tuner
 from kneetune.tuners.registry import BuildContext, PretrainRequest, TunerSpec
 
 Array = NDArray[np.float64]
 
-N_STATE = 2
-N_ACTION = 3
 N_Z = N_STATE + N_ACTION
 POLICY_FORMAT = "kneetune.pice.policy/1"
 INITIAL_POLICIES = ("random", "zero")
