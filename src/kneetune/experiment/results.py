@@ -33,16 +33,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from kneetune.fileio import json_safe, read_json
+from kneetune.fileio import json_safe
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
+from kneetune.runs import Run, trial_stem
 from kneetune.task.observation import STATE_SHAPE
 from kneetune.task.protocol import ProtocolConfig, TrialRecord
 from kneetune.task.success import criteria_cycles
-
-
-def trial_stem(index: int) -> str:
-    return f"trial_{index:04d}"
 
 
 def trial_summary(
@@ -164,8 +161,7 @@ def write_trial(
 
 def trial_finished(out_dir: str | Path, index: int) -> bool:
     """Whether trial ``index`` is finished in ``out_dir``: its record and, written last, its summary exist."""
-    p = Path(out_dir) / "trials" / f"{trial_stem(index)}.json"
-    return p.exists() and p.with_suffix(".parquet").exists()
+    return Run(Path(out_dir)).trial(index).finished
 
 
 def read_trial_summary(out_dir: str | Path, index: int, seed: int | None = None) -> dict[str, Any] | None:
@@ -175,10 +171,11 @@ def read_trial_summary(out_dir: str | Path, index: int, seed: int | None = None)
     seed ``seed``, when given): not JSON, not an object, a key missing, another
     trial's number or seed.  Deleting the file makes the trial run again.
     """
-    if not trial_finished(out_dir, index):
+    trial = Run(Path(out_dir)).trial(index)
+    if not trial.finished:
         return None
-    p = Path(out_dir) / "trials" / f"{trial_stem(index)}.json"
-    data = read_json(p, "trial summary")
+    p = trial.summary_path
+    data = trial.summary()
     hint = "delete it to run the trial again"
     if not isinstance(data, dict):
         raise ValueError(f"trial summary {str(p)!r} is not a JSON object; {hint}")

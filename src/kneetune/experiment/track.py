@@ -39,13 +39,14 @@ import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig, to_dict
 from kneetune.experiment.pool import run_in_processes
-from kneetune.experiment.results import read_trial_summary, trial_stem, trial_summary, write_trial
+from kneetune.experiment.results import read_trial_summary, trial_summary, write_trial
 from kneetune.experiment.trial import TrialContext, build_trial, run_trial
 from kneetune.experiment.tune import RunInterrupted, protocol_dict, record_initial_table
 from kneetune.fileio import json_safe, read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
+from kneetune.runs import Run, trial_stem
 from kneetune.sim.continuous import ContinuousSimulator
 from kneetune.sim.runner import WalkingSimulator
 from kneetune.sim.simulator import Simulator
@@ -111,25 +112,24 @@ def select_policies(policies_dir: str | Path, tuner: str, n: int, seed: int,
     """Up to ``n`` successful training trials of ``tuner`` in ``policies_dir`` with a policy
     artefact (any successful trial if the tuner ``carries`` none), chosen at random
     (seeded): ``[(trial index, policy file)]``."""
-    run = Path(policies_dir)
-    conf = run / "config.json"
-    if not conf.exists():
-        raise ValueError(f"--policies {str(run)!r} is not a tracking run (no config.json)")
-    doc = read_json(conf, "tracking run config")
+    run = Run(Path(policies_dir))
+    if not run.has_config():
+        raise ValueError(f"--policies {str(run.path)!r} is not a tracking run (no config.json)")
+    doc = run.config("tracking run config")
     used = doc.get("config", {}).get("tuner") if isinstance(doc, dict) else None
     if used != tuner:
-        raise ValueError(f"--policies {str(run)!r} holds a run of tuner {used!r}, not {tuner!r}")
+        raise ValueError(f"--policies {str(run.path)!r} holds a run of tuner {used!r}, not {tuner!r}")
     stage = doc.get("tracking", {}).get("stage") if isinstance(doc, dict) else None
     if stage != Stage.TRAIN.value:
-        raise ValueError(f"--policies {str(run)!r} is not a training run (stage {stage!r})")
+        raise ValueError(f"--policies {str(run.path)!r} is not a training run (stage {stage!r})")
     found: list[tuple[int, str]] = []
-    for p in sorted((run / "trials").glob("trial_[0-9][0-9][0-9][0-9].json")):
-        s = read_json(p, "trial summary")
-        pol = p.with_name(f"{p.stem}_{POLICY_ARTEFACT}.json")
+    for trial in run.trials(finished=False):
+        s = trial.summary()
+        pol = trial.artefact_path(POLICY_ARTEFACT)
         if isinstance(s, dict) and s.get("success") and (pol.exists() or not carries):
             found.append((int(s["trial"]), str(pol)))
     if not found:
-        raise ValueError(f"--policies {str(run)!r} has no successful training trial with a saved policy")
+        raise ValueError(f"--policies {str(run.path)!r} has no successful training trial with a saved policy")
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(200,)))
     pick = sorted(rng.choice(len(found), size=min(n, len(found)), replace=False).tolist())
     return [found[i] for i in pick]

@@ -22,10 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from kneetune.experiment.results import trial_stem
-from kneetune.fileio import read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic
+from kneetune.runs import Run
 
 
 def _pyplot() -> Any:
@@ -39,16 +38,13 @@ def _pyplot() -> Any:
 
 def plot_tracking_trial(run_dir: str | Path, trial: int, path: str | Path) -> Path:
     """Profiles and tracking errors of ``trial`` of the tracking run in ``run_dir`` (PNG)."""
-    import pyarrow.parquet as pq
 
     plt = _pyplot()
-    run = Path(run_dir)
-    rec_path = run / "trials" / f"{trial_stem(trial)}.parquet"
-    if not rec_path.exists():
-        raise ValueError(f"trial {trial} has no record in {str(run)!r} (run it first)")
-    t = pq.read_table(rec_path).to_pydict()
-    conf = read_json(run / "config.json", "tracking run config")
-    summary = read_json(run / "trials" / f"{trial_stem(trial)}.json", "trial summary")
+    run = Run(Path(run_dir))
+    record = run.trial(trial)
+    t = record.records().to_pydict()
+    conf = run.config("tracking run config")
+    summary = record.summary()
     bounds = conf["resolved"]["bounds"]
     tol_p = math.degrees(float(bounds["tolerance_peak_rad"]))
     tol_d = 100.0 * float(bounds["tolerance_duration_frac"])

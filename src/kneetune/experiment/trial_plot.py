@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from kneetune.experiment.results import trial_stem
-from kneetune.fileio import read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic
+from kneetune.runs import Run
 
 
 def plot_trial(run_dir: str | Path, trial: int, path: str | Path) -> Path:
@@ -26,16 +25,13 @@ def plot_trial(run_dir: str | Path, trial: int, path: str | Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import pyarrow.parquet as pq
 
-    run = Path(run_dir)
-    rec_path = run / "trials" / f"{trial_stem(trial)}.parquet"
-    if not rec_path.exists():
-        raise ValueError(f"trial {trial} has no record in {str(run)!r} (run it first)")
-    t = pq.read_table(rec_path).to_pydict()
-    conf = read_json(run / "config.json", "experiment config")
+    run = Run(Path(run_dir))
+    record = run.trial(trial)
+    t = record.records().to_pydict()
+    conf = run.config("experiment config")
     bounds: dict[str, Any] = conf["resolved"]["bounds"]
-    summary = read_json(run / "trials" / f"{trial_stem(trial)}.json", "trial summary")
+    summary = record.summary()
     cyc = np.asarray(t["cycle"], dtype=float)
     events = list(t["event"])
     tol_p = math.degrees(float(bounds["tolerance_peak_rad"]))
@@ -76,7 +72,7 @@ def plot_trial(run_dir: str | Path, trial: int, path: str | Path) -> Path:
             ax.legend(fontsize=7, ncol=2)
     ok = summary.get("success")
     fig.suptitle(
-        f"trial {trial} of {run.name}: "
+        f"trial {trial} of {run.path.name}: "
         + (f"success after {summary.get('tuning_cycles')} cycles" if ok else f"no success in {int(cyc[-1])} cycles")
         + f", {summary.get('resets')} resets (grey: safety reset, red: fall; dashed green: phase converged)"
     )

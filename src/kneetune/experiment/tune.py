@@ -58,6 +58,7 @@ from kneetune.fileio import read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
+from kneetune.runs import Run
 from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
 from kneetune.task.cost import StageCost
@@ -200,7 +201,7 @@ def check_run_dir(cfg: ExperimentConfig, out_dir: str | Path,
         check_output_dir(out / "trials", what)
     path = out / "config.json"
     if path.exists():
-        data = read_json(path, "experiment config")
+        data = Run(out).config("experiment config")
         if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
             raise ValueError(f"experiment config {str(path)!r} is not a kneetune run config (no 'config' object)")
         old = _flatten(data["config"])

@@ -37,6 +37,7 @@ from kneetune.fileio import json_safe
 from kneetune.report.atomic import write_text_atomic
 from kneetune.reproduce.common import pct, tag_trials
 from kneetune.reproduce.spec import OnTrial, TableSpec
+from kneetune.runs import Run
 from kneetune.task.tracking import Scenario, Stage, TrackingConfig
 from kneetune.tuners import registry
 
@@ -137,8 +138,7 @@ def check_track_table(table: str, base: ExperimentConfig, out_dir: str | Path,
 def track_table_finished(out_dir: str | Path) -> int:
     """Trials finished in a tracking table's directory (every row, counted on disk)."""
     out = Path(out_dir)
-    return sum(1 for p in out.glob("*-*-*/trials/trial_[0-9][0-9][0-9][0-9].json")
-               if p.with_suffix(".parquet").exists())
+    return sum(len(row.trials()) for row in Run(out).rows() if row.path.match("*-*-*"))
 
 
 def run_track_table(

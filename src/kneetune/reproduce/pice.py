@@ -60,6 +60,7 @@ from kneetune.fileio import json_safe
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
 from kneetune.reproduce.spec import OnTrial, TableSpec
+from kneetune.runs import TRIALS, Run
 from kneetune.task.dataset import head, validate_dataset, write_dataset
 from kneetune.tuners.pice import PICEConfig, pice_experiment
 from kneetune.tuners.pice import pretrain as pice_pretrain
@@ -162,10 +163,10 @@ def _trials(run_dir: Path, summary: dict[str, Any], cycles_per_update: int, max_
     """Per trial: success, impedance updates to success, phases converged, phases that started
     outside the target set, and per phase the online policy updates."""
     out = []
+    run = Run(run_dir)
     for i, t in enumerate(summary["per_trial"]):
-        detail = json.loads((run_dir / "trials" / f"trial_{i:04d}.json").read_text())
-        stats = detail["tuner_stats"]
-        first = pq.read_table(run_dir / "trials" / f"trial_{i:04d}.parquet").slice(0, 1).to_pydict()
+        stats = run.trial(i).summary()["tuner_stats"]
+        first = run.trial(i).records().slice(0, 1).to_pydict()
         updates = t["tuning_cycles"] // cycles_per_update if t["success"] else None
         out.append({
             "success": bool(t["success"]),
@@ -412,7 +413,7 @@ def fig8(base: ExperimentConfig, out: Path, factory: SimulatorFactory, runs: _Ru
 
 
 def _costs(run_dir: Path) -> list[list[float]]:
-    t = pq.read_table(run_dir / "trials" / "trial_0000.parquet").to_pydict()
+    t = Run(run_dir).trial(0).records().to_pydict()
     return [[float(v) if v is not None and math.isfinite(v) else math.nan for v in t[f"cost_{p}"]]
             for p in PHASE_NAMES]
 
@@ -518,7 +519,7 @@ def _table_check(table: str, base: ExperimentConfig, out: Path, what: str, tuner
 def _table_finished(table: str, base: ExperimentConfig, out: Path, tuners: tuple[str, ...] | None) -> int:
     """Trials finished under the table's directory (every run, counted on disk)."""
     del table, base, tuners
-    return sum(1 for p in out.glob("**/trials/trial_[0-9][0-9][0-9][0-9].json") if p.with_suffix(".parquet").exists())
+    return sum(len(Run(p.parent).trials()) for p in out.glob(f"**/{TRIALS}"))
 
 
 def _table_run(table: str, base: ExperimentConfig, out: Path, factory: SimulatorFactory, *, total: int,
