@@ -141,26 +141,44 @@ def test_hold_gives_no_action_while_every_phase_is_inside() -> None:
     assert np.any(b != 0.0)  # without the hold rule it explores
 
 
-def test_a_step_whose_predicted_state_leaves_the_safety_box_is_shortened() -> None:
-    # a known model (a tight prior): the SWF peak moves 0.6 scaled units per step of SWF theta_e
+def _coupled_tuner(shorten_max: int = 6) -> NewtonTuner:
+    """A known, coupled model (a tight prior): one step of STF stiffness (parameter 0) lowers the
+    STF peak by 0.6 rad and raises the SWF peak by 0.4 rad (a causal row of phase 2 on phase 0)."""
     theta = [np.zeros((2, len(idx))) for idx in group_params("causal")]
-    theta[2][0, 8] = 0.6 / TOL[2, 0]
+    theta[0][0, 0] = -0.6 / TOL[0, 0]
+    theta[2][0, 0] = 0.4 / TOL[2, 0]
     cov = [1e-8 * np.eye(len(idx)) for idx in group_params("causal")]
     prior = ModelPrior(Structure.CAUSAL, theta, cov, np.full(8, 1e-4))
-    cfg = NewtonConfig(hold=False, prior_dither=0.0, gain=1.0, damping=0.0, safety_fraction=0.8)
-    tuner = NewtonTuner(cfg, TOL, prior)
+    cfg = NewtonConfig(hold=False, prior_dither=0.0, gain=1.0, damping=0.0, safety_fraction=0.8,
+                       shorten_max=shorten_max)
+    return NewtonTuner(cfg, TOL, prior)
+
+
+def test_a_step_whose_predicted_state_leaves_the_safety_box_is_shortened() -> None:
+    # STF 0.9 rad off, SWF 0.6 rad off: the Gauss-Newton step trades SWF for STF (u0 = 0.77 lands
+    # SWF at 0.6 + 0.4 * 0.77 = 0.91 rad, beyond 0.8 of its 1 rad safety box); one halving keeps it inside
     x = np.zeros((4, 2))
-    x[2, 0] = 0.5  # a step of -1 would land at -0.1; one of +1 at 1.1 (outside the safety box)
-    x[0, 0] = 1.0 * TOL[0, 0] * 1.5  # STF out of its tolerance: no hold
+    x[0, 0], x[2, 0] = 0.9, 0.6
+    tuner = _coupled_tuner()
     a = tuner.act(x, np.random.default_rng(0))
-    assert a[2, 2] < 0  # it steps towards zero ...
-    # ... and a target beyond the box is never approached by more than the safety margin allows:
-    tuner2 = NewtonTuner(cfg, TOL, prior)
-    x2 = x.copy()
-    x2[2, 0] = -0.75  # the step that zeroes it (+1.25 of theta_e) is clipped to +1: lands at -0.15
-    b = tuner2.act(x2, np.random.default_rng(0))
-    pred = x2[2, 0] + 0.6 * b[2, 2]
-    assert abs(pred) <= 0.8 + 1e-9
+    assert tuner.stats()["shortened_steps"] > 0
+    g = tuner.model.jacobian() * TOL.reshape(8, 1)  # rad per maximum step
+    pred = x.reshape(8) + g @ a.reshape(12)
+    assert abs(pred[4]) <= 0.8 + 1e-9  # the SWF peak stays within the safety fraction of its box
+    assert a[0, 0] > 0 and abs(pred[0]) < x[0, 0]  # ... and the shortened step still moves STF towards zero
+    # the unshortened step (no halving allowed: the tuner takes no step instead) would have left it
+    full = _coupled_tuner(shorten_max=0)
+    assert np.all(full.act(x, np.random.default_rng(0)) == 0.0) and full.stats()["shortened_steps"] == 1
+    unshortened = 2.0 * a.reshape(12)  # one halving
+    assert abs(x[2, 0] + (g @ unshortened)[4]) > 0.8
+
+
+def test_a_step_that_makes_no_component_worse_is_not_shortened() -> None:
+    x = np.zeros((4, 2))
+    x[0, 0], x[2, 0] = 0.6, -0.5  # the same step lowers STF and brings SWF towards zero
+    tuner = _coupled_tuner()
+    a = tuner.act(x, np.random.default_rng(0))
+    assert a[0, 0] > 0 and tuner.stats()["shortened_steps"] == 0
 
 
 def test_the_artefact_is_json_and_names_the_units() -> None:
