@@ -136,9 +136,42 @@ def test_bad_input_files_create_nothing(tmp_path: Path) -> None:
         assert not (tmp_path / "out").exists()
 
 
+class CountingFactory:
+    """fake_factory that counts the walks of the simulators it builds (the serial executor
+    builds one, in this process)."""
+
+    def __init__(self) -> None:
+        self.sims: list[Any] = []
+
+    def __call__(self, subject: Subject, **measurement: object) -> Any:
+        sim = fake_factory(subject, **measurement)
+        self.sims.append(sim)
+        return sim
+
+    @property
+    def walks(self) -> int:
+        return sum(len(s.calls) for s in self.sims)
+
+
+def _trial_files(run: Path) -> dict[str, tuple[bytes, int]]:
+    return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted((run / "trials").iterdir())}
+
+
 def test_a_resumed_run_reuses_its_finished_trials(finished_run: Path, tmp_path: Path) -> None:
     run = tmp_path / "run"
     shutil.copytree(finished_run, run)
     old = json.loads((run / "summary.json").read_text())
-    new = run_experiment(_cfg(), run, fake_factory)
+    files = _trial_files(run)
+    reused = CountingFactory()
+    new = run_experiment(_cfg(), run, reused)
     assert new == old
+    assert _trial_files(run) == files  # not one trial file rewritten
+    # a run that recomputes trial 1 (its files gone) walks more than the reusing one, and a fresh
+    # run more again: the reusing run walked only to set up (the reachable target), no trial
+    (run / "trials" / "trial_0001.json").unlink()
+    (run / "trials" / "trial_0001.parquet").unlink()
+    one = CountingFactory()
+    assert run_experiment(_cfg(), run, one) == old
+    fresh = CountingFactory()
+    assert run_experiment(_cfg(), tmp_path / "fresh", fresh) == old
+    assert reused.walks < one.walks < fresh.walks
