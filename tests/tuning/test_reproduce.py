@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -108,5 +109,20 @@ def test_ctrl_c_in_a_table_keeps_the_finished_trials_of_every_row_and_counts_the
     assert progress[-1] == (4, 10) and progress[0] == (0, 10)
     kept = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.glob("*/trials/trial_*[0-9].json"))
     assert len(kept) == 5
+    files = {name: ((tmp_path / name).read_bytes(), (tmp_path / name).stat().st_mtime_ns)
+             for name in kept for name in (name, name.replace(".json", ".parquet"))}
     doc = run_table("fpi-table2", _base(), tmp_path, fake_factory)  # resumes
     assert sum(r["trials"] for r in doc["rows"]) == 10
+    # the kept trials were not run again (their files untouched) ...
+    assert {name: ((tmp_path / name).read_bytes(), (tmp_path / name).stat().st_mtime_ns) for name in files} == files
+    # ... and the resumed table is the uninterrupted one, row for row
+    whole = run_table("fpi-table2", _base(), tmp_path / "whole", fake_factory)
+
+    def rows(d: dict[str, Any]) -> list[dict[str, Any]]:
+        return [{k: v for k, v in r.items() if k != "run_dir"} for r in d["rows"]]
+
+    assert rows(doc) == rows(whole) and all(r["trials"] == 2 for r in doc["rows"])
+    for r in doc["rows"]:  # and trial for trial (the rows' statistics could hide a changed trial)
+        resumed = json.loads((Path(r["run_dir"]) / "summary.json").read_text())["per_trial"]
+        uninterrupted = json.loads((tmp_path / "whole" / Path(r["run_dir"]).name / "summary.json").read_text())
+        assert resumed == uninterrupted["per_trial"]
