@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -46,9 +47,67 @@ def test_bad_settings_are_refused_naming_the_field(field: str, value: Any, needl
         FPIConfig(**{field: value})
 
 
-def test_the_defaults_and_the_shipped_variants_are_valid() -> None:
-    FPIConfig()
-    FPIConfig(exploration_sd=0.3, rank_rtol=0.01, action_bound=None, curvature_floor=None)
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "tuning"
+
+
+def _fpi_files() -> list[Path]:
+    import tomllib
+
+    def is_fpi(doc: dict[str, Any]) -> bool:
+        return doc.get("tuner") == "fpi" or ("fpi" in doc and doc.get("tuner", "fpi") == "fpi")
+
+    return sorted(p for p in CONFIGS.rglob("*.toml") if is_fpi(tomllib.loads(p.read_text())))
+
+
+def _build(cfg: Any) -> Any:
+    import numpy as np
+
+    from kneetune.subjects import make_subject
+    from kneetune.tuners import registry
+    from kneetune.tuners.registry import BuildContext
+    from kneetune.tuning.cost import StageCost
+    from kneetune.tuning.problem import TuningProblem
+    from kneetune.tuning.targets import Target
+
+    r_x, r_u = cfg.stage_cost_weights()
+    target = Target((0.3, 0.08, 1.0, 0.0), (0.18, 0.36, 0.29, 0.29), "synthetic")
+    problem = TuningProblem(target, make_subject(cfg.subject).impedance_range, stage_cost=StageCost(r_x, r_u))
+    return registry.get("fpi").build(cfg.settings(), BuildContext(problem, np.random.default_rng(0)))
+
+
+def test_the_defaults_build_four_learners_with_the_default_settings() -> None:
+    from kneetune.tuning.config import ExperimentConfig
+
+    tuner = _build(ExperimentConfig(tuner="fpi"))
+    assert len(tuner.learners) == 4
+    for lr in tuner.learners:  # the defaults, with the floor "auto" resolved to the paper's R_u
+        assert lr.config == dataclasses.replace(FPIConfig(), curvature_floor=(0.1, 0.2, 0.1))
+
+
+def test_there_are_shipped_fpi_variants() -> None:
+    names = {p.name for p in _fpi_files()}
+    assert {"fpi-batch-adaptive.toml", "fpi-incremental-per.toml", "fpi-variant-explore.toml",
+            "fpi-variant-gentle.toml"} <= names
+
+
+@pytest.mark.parametrize("path", _fpi_files(), ids=lambda p: p.relative_to(CONFIGS).as_posix())
+def test_a_shipped_fpi_variant_is_valid_and_its_settings_reach_the_learners(path: Path) -> None:
+    """Every FPI config in configs/: it loads, each [fpi] value is the one the learners use
+    and the one the run's identity records (none is dropped or replaced by a default)."""
+    import tomllib
+
+    from kneetune.tuning.config import load_config, to_dict
+
+    table = tomllib.loads(path.read_text()).get("fpi", {})
+    cfg = load_config(path)
+    settings = cfg.settings("fpi")
+    identity = cfg.identity()["tuner_settings"]
+    tuner = _build(cfg)
+    assert len(tuner.learners) == 4
+    for key, value in table.items():
+        assert to_dict(getattr(settings, key)) == value, key
+        assert identity[key] == value, key
+        assert all(to_dict(getattr(lr.config, key)) == value for lr in tuner.learners), key
 
 
 def _value_file(path: Path, **changes: Any) -> Path:
