@@ -40,7 +40,7 @@ def test_unknown_keys_are_refused(tmp_path: Path) -> None:
 def _cfg(**kw: object) -> ExperimentConfig:
     from dataclasses import replace
 
-    cfg = ExperimentConfig(backend="fake", trials=3, seed=7, **kw)  # type: ignore[arg-type]
+    cfg = ExperimentConfig(**{"backend": "fake", "trials": 3, "seed": 7, **kw})  # type: ignore[arg-type]
     return replace(cfg, protocol=replace(cfg.protocol, max_cycles=60))
 
 
@@ -54,10 +54,20 @@ def test_experiment_writes_records_and_resumes(tmp_path: Path) -> None:
     conf = json.loads((tmp_path / "config.json").read_text())
     assert "git_commit" in conf and conf["config"]["seed"] == 7
     # resume: finished trials are not run again (their files stay untouched)
-    mtime = (tmp_path / "trials" / "trial_0000.parquet").stat().st_mtime_ns
-    s2 = run_experiment(_cfg(trials=4) if False else cfg, tmp_path, fake_factory)
-    assert (tmp_path / "trials" / "trial_0000.parquet").stat().st_mtime_ns == mtime
+    def stamps() -> dict[str, int]:
+        return {p.name: p.stat().st_mtime_ns for p in sorted((tmp_path / "trials").glob("trial_*"))}
+
+    before = stamps()
+    s2 = run_experiment(cfg, tmp_path, fake_factory)
+    assert stamps() == before
     assert s2 == s1
+    # resume with more trials: the three kept as they are, the fourth run as in a 4-trial run
+    s3 = run_experiment(_cfg(trials=4), tmp_path, fake_factory)
+    after = stamps()
+    assert {k: v for k, v in after.items() if not k.startswith("trial_0003")} == before
+    assert {"trial_0003.json", "trial_0003.parquet"} <= set(after)
+    assert s3["trials"] == 4 and s3["per_trial"][:3] == s1["per_trial"]
+    assert s3 == run_experiment(_cfg(trials=4), tmp_path / "four", fake_factory)
     # a different config in the same directory is refused
     from kneetune.tuning.problem import ActionStep
 
