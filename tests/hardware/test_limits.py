@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kneetune.hardware.dephy import DephyUnits
-from kneetune.hardware.limits import CommandLimiter, CommandLimits
+from kneetune.hardware.limits import LIMIT_TORQUE_BAND, CommandLimiter, CommandLimits
 
 LIM = CommandLimits(max_stiffness_nm_per_rad=400.0, max_damping_nms_per_rad=5.0, equilibrium_min_rad=0.0,
                     equilibrium_max_rad=2.0, max_torque_nm=80.0, stiffness_rate_nm_per_rad_per_s=3000.0,
@@ -19,7 +19,10 @@ def test_random_commands_never_exceed_the_limits():
     lim.reset(0.3)
     special = [math.nan, math.inf, -math.inf, 1e12, -1e12]
     dt = 1.0 / LIM.rate_hz
-    prev_k, prev_th = lim.k, lim.theta_e
+    dk, dth = LIM.stiffness_rate_nm_per_rad_per_s * dt, LIM.equilibrium_rate_rad_per_s * dt
+    prev_k, prev_b, prev_th = lim.k, lim.b, lim.theta_e
+    prev_band = False
+    checked = {"down": 0, "theta_e": 0, "switch": 0}
     for i in range(100_000):
         theta = rng.uniform(-1.0, 3.0)
         omega = rng.uniform(-20, 20)
@@ -33,12 +36,31 @@ def test_random_commands_never_exceed_the_limits():
         assert 0.0 <= lim.k <= LIM.max_stiffness_nm_per_rad
         assert 0.0 <= lim.b <= LIM.max_damping_nms_per_rad
         assert LIM.equilibrium_min_rad <= lim.theta_e <= LIM.equilibrium_max_rad
+        # the torque band's last action (a tick without a reading keeps the previous command)
+        band = bool(lim.active & LIMIT_TORQUE_BAND) if math.isfinite(theta) else prev_band
         if math.isfinite(theta):
             assert lim.k * abs(theta - lim.theta_e) <= LIM.max_torque_nm * (1 + 1e-9)
-        if i > 0:  # the stiffness ramp binds (the first tick starts from the target)
-            assert lim.k <= prev_k + LIM.stiffness_rate_nm_per_rad_per_s * dt + 1e-9
-        prev_k, prev_th = lim.k, lim.theta_e
-    del prev_th
+        if i > 0:  # the ramps bind (the first tick starts from the target)
+            assert lim.k <= prev_k + dk + 1e-9  # upward stiffness ramp
+            # downward: only the torque band may lower K faster (to max_torque / |theta - theta_e|)
+            if lim.k < prev_k - dk - 1e-9:
+                assert band and lim.k * abs(theta - lim.theta_e) == pytest.approx(LIM.max_torque_nm)
+            else:
+                checked["down"] += prev_k - lim.k > 0.5 * dk
+            # theta_e moves at most its rate per tick, except where it restarts at a switch (the
+            # torque blend) or the torque band moves it (this tick, or the last one, which it left)
+            if not (switched or band or prev_band):
+                assert abs(lim.theta_e - prev_th) <= dth + 1e-9
+                checked["theta_e"] += abs(lim.theta_e - prev_th) > 0.5 * dth
+            # torque continuity at a switch: the new command gives the old command's torque at this
+            # reading, unless the blend's angle left the equilibrium range or the band acted
+            if (switched and math.isfinite(theta) and lim.k > 1e-9 and not band
+                    and LIM.equilibrium_min_rad < lim.theta_e < LIM.equilibrium_max_rad):
+                tau_prev = -(prev_k * (theta - prev_th) + prev_b * omega)
+                assert lim.torque_nm(theta, omega) == pytest.approx(tau_prev, rel=1e-9, abs=1e-9)
+                checked["switch"] += 1
+        prev_k, prev_b, prev_th, prev_band = lim.k, lim.b, lim.theta_e, band
+    assert min(checked.values()) > 1000, checked  # every rule was exercised, not vacuously true
 
 
 def test_torque_is_continuous_at_a_phase_switch_then_ramps():
