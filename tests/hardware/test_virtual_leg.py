@@ -2,10 +2,12 @@
 
 import dataclasses
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -96,39 +98,80 @@ def test_watchdog_takes_over_a_hung_control_process():
     assert out["control_exit"] == -signal.SIGKILL
 
 
-def test_sigint_stops_the_actuator_within_one_period_and_exits_130():
+def test_sigint_stops_the_actuator_within_one_period_and_exits_130(tmp_path):
     require_sdk()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "kneetune.cli.main", "leg", "run", "--virtual", "--max-cycles", "1000"],
+        [sys.executable, "-m", "kneetune.cli.main", "leg", "run", "--virtual", "--max-cycles", "1000",
+         "--out", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
         env={**os.environ, "PYTHONPATH": "src"},
         # a child of a background job inherits SIGINT ignored: restore the terminal's default
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    time.sleep(8.0)
+    # SIGINT once the loop walks (its first gait cycle is logged), however long the start took
+    deadline = time.monotonic() + 120.0
+    while not list((tmp_path / "cycles").glob("cycle_*.parquet")) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.1)
+    time.sleep(1.0)
     os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "within one" in lines[0], err
+    assert len(lines) == 1, err
+    # the message says "within" or "NOT within": read the figures, not the words
+    m = re.fullmatch(r"kneetune: leg: interrupted: actuator stopped (\d+\.\d) ms after SIGINT "
+                     r"\((within|NOT within) one (\d+\.\d\d) ms period\)", lines[0])
+    assert m is not None, err
+    stopped_ms, period_ms = float(m[1]), float(m[3])
+    assert period_ms == pytest.approx(1e3 / 300.0, abs=0.01)
+    assert stopped_ms <= period_ms and m[2] == "within", err
     assert out == ""
 
 
+def _paced_baseline(seconds: float, queue: Any) -> None:
+    """A trivial 300 Hz loop on the control loop's pacer, at its real-time priority request."""
+    from kneetune.hardware.control import RealtimePacer
+    from kneetune.hardware.session import request_realtime
+
+    rt = request_realtime(50)
+    pacer = RealtimePacer(300.0)
+    pacer.start()
+    t0 = time.monotonic()
+    k = 0
+    while time.monotonic() - t0 < seconds:
+        pacer.wait(k)
+        k += 1
+    queue.put((k / (time.monotonic() - t0), rt))
+
+
 def test_realtime_smoke_rate_within_five_percent():
-    """Lenient: the precise figures are in BENCHMARKS.md (kneetune bench leg).  A loop
-    paced in real time cannot keep its rate on a machine whose cores are all busy with
-    other work, so the test is skipped there (it says so) rather than failed."""
+    """The paced loop's mean rate against what this machine gives a trivial paced loop now.
+
+    Measured against the load instead of skipped under it: a 300 Hz loop that does nothing but
+    sleep to its deadlines runs first, in a process at the same real-time priority request; when
+    it keeps 300 Hz within 1 %, the control loop must keep it within 5 %; when the machine
+    cannot (no real-time priority and busy cores), the control loop must reach 95 % of the
+    trivial loop's rate.  The precise figures are in BENCHMARKS.md (kneetune bench leg)."""
     require_sdk()
-    import os
+    import multiprocessing
 
     from kneetune.hardware.run import RunOptions, run_virtual_leg
 
-    load = os.getloadavg()[0]
-    if load > (os.cpu_count() or 1):
-        pytest.skip(f"load average {load:.1f} exceeds the {os.cpu_count()} cores: a real-time rate is not measurable")
-
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_paced_baseline, args=(2.0, queue))
+    proc.start()
+    baseline_hz, baseline_rt = queue.get(timeout=60)
+    proc.join(10)
     out = run_virtual_leg(_cfg(3), LegSettings(), RunOptions(paced=True))
-    assert abs(out["rate_hz_mean"] - 300.0) <= 15.0
+    rate = out["rate_hz_mean"]
+    where = (f"loop {rate:.2f} Hz, trivial paced loop {baseline_hz:.2f} Hz (rt {baseline_rt}), "
+             f"control rt {out['realtime_priority']}, load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    if abs(baseline_hz - 300.0) <= 3.0:
+        assert abs(rate - 300.0) <= 15.0, where
+    else:
+        assert rate >= 0.95 * baseline_hz, where
 
 
 def test_leg_check_on_the_virtual_leg_reports_units_and_signs():
