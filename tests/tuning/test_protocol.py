@@ -284,7 +284,12 @@ def test_human_variability_is_seeded_and_per_cycle() -> None:
 @pytest.mark.parametrize("rule", ["relative", "range"])
 def test_initial_draw_is_seeded_and_feasible(rule: str) -> None:
     sim, problem = _setup()
-    cfg = InitialConfig(rule=rule, spread=0.1 if rule == "relative" else 0.5)
+    if rule == "range":
+        # the whole range, and a safety box tight enough that the rule rejects candidates
+        cfg = InitialConfig(rule=rule, spread=1.0)
+        problem = TuningProblem(problem.target, problem.impedance_range, Bounds(safety_peak_rad=(0.08,) * 4))
+    else:
+        cfg = InitialConfig(rule=rule, spread=0.1, accept_duration_frac=0.005)  # tight enough to reject
     a = draw_initial(sim, problem, np.random.default_rng(3), cfg)
     b = draw_initial(sim, problem, np.random.default_rng(3), cfg)
     c = draw_initial(sim, problem, np.random.default_rng(4), cfg)
@@ -292,11 +297,16 @@ def test_initial_draw_is_seeded_and_feasible(rule: str) -> None:
     states = problem.scale_state(*problem.errors_of(a.features))
     assert not problem.inside_tolerance(states).all()
     problem.impedance_range.validate(a.impedance)
-    if rule == "relative":
+    if rule == "range":
+        assert problem.inside_safety(states).all()
+    else:
         ratio = a.impedance.to_array() / sim.subject.nominal_impedance.to_array()
         assert np.all(np.abs(ratio - 1.0) <= 0.1 + 1e-12)
         peaks, durs = problem.features_of(a.features)
         assert np.all(np.degrees(np.abs(peaks - problem.target.peaks())) <= np.array(cfg.accept_peak_deg))
+        dd = np.abs(durs - problem.target.durations()) / problem.target.cycle_duration_s()
+        assert np.all(dd <= cfg.accept_duration_frac)
+    assert a.attempts > 1  # candidates were rejected: the checks above are not vacuous
 
 
 def test_rms_errors_of_a_record() -> None:
