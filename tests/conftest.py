@@ -27,6 +27,15 @@ def require_extra(module: str, extra: str) -> None:
         pytest.skip(f"{module!r} (the {extra} extra) is not installed")
 
 
+def require_compiled(available: bool, description: str) -> None:
+    """Skip when a numba-compiled path is unavailable, except in CI: numba is a core dependency,
+    so there a compiler failure that made the loader fall back to Python fails the test."""
+    if not available:
+        if os.environ.get("CI"):
+            pytest.fail(f"the compiled path is unavailable in CI: {description}")
+        pytest.skip(description)
+
+
 @pytest.fixture(scope="session")
 def tutorial():
     return make_subject("tutorial")

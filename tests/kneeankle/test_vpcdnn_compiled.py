@@ -22,6 +22,7 @@ from kneetune.kneeankle.qp import StepQP
 from kneetune.kneeankle.solvers import make_solver
 from kneetune.kneeankle.speed import default_profile
 from kneetune.kneeankle.vpcdnn import VPCDNNParams, VPCDNNSolver, network_backend
+from tests.conftest import require_compiled
 
 
 def _gait(speed_scale: float, q0: tuple[float, float]) -> tuple[StepQP, ...]:
@@ -46,8 +47,7 @@ def _run(solver: VPCDNNSolver, qps: tuple[StepQP, ...]) -> tuple[np.ndarray, lis
 def test_compiled_network_matches_the_python_reference_on_every_qp(
     speed_scale: float, q0: tuple[float, float]
 ) -> None:
-    if not network_backend().compiled:
-        pytest.skip(f"numba not available: {network_backend().description}")
+    require_compiled(network_backend().compiled, f"numba not available: {network_backend().description}")
     qps = _gait(speed_scale, q0)
     compiled, reference = make_solver("vpcdnn"), make_solver("vpcdnn-python")
     assert isinstance(compiled, VPCDNNSolver) and isinstance(reference, VPCDNNSolver)

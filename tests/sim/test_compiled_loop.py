@@ -17,7 +17,7 @@ from kneetune.sim.results import EpisodeStart, EvaluationMode, GaitVariation, Wa
 from kneetune.sim.runner import WalkingSimulator, run_episode
 from kneetune.sim.variability import HumanVariability, draw_variation
 from kneetune.subjects import SUBJECT_NAMES, Subject, make_subject
-from tests.conftest import require_backend
+from tests.conftest import require_backend, require_compiled
 
 CONT = EvaluationMode.CONTINUOUS
 LOOPS = ("python", "compiled")
@@ -26,8 +26,7 @@ LOOPS = ("python", "compiled")
 def _compiled_or_skip() -> None:
     require_backend("mujoco")
     backend = compiled.compiled_backend()
-    if not backend.available:
-        pytest.skip(backend.description)
+    require_compiled(backend.available, backend.description)
 
 
 @cache

@@ -11,7 +11,7 @@ from kneetune.sim.registry import make_simulator
 from kneetune.sim.results import EpisodeStart, EvaluationMode, GaitVariation
 from kneetune.sim.variability import HumanVariability, draw_variation
 from kneetune.subjects import make_subject
-from tests.conftest import require_backend
+from tests.conftest import require_backend, require_compiled
 from tests.sim.test_compiled_loop import assert_identical
 
 
@@ -114,8 +114,7 @@ def test_the_compiled_loop_releases_the_gil(monkeypatch):
 
     require_backend("mujoco")
     loaded, backend = compiled._LOADER.get()
-    if loaded is None:
-        pytest.skip(backend.description)
+    require_compiled(loaded is not None, backend.description)
     intervals: list[tuple[int, float, float]] = []
     lock = threading.Lock()
 

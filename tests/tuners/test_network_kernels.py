@@ -14,9 +14,17 @@ from kneetune.tuners import networks
 from kneetune.tuners.gpi import GPIConfig, GPILearner, improvement_objective
 from kneetune.tuners.networks import MLP, OUTPUTS, fit
 from kneetune.tuners.nfqca import NFQCAConfig, NFQCALearner, actor_objective
+from tests.conftest import require_compiled
 
-K, _ = networks.kernels()
-needs_numba = pytest.mark.skipif(K is None, reason="numba kernels unavailable: the NumPy reference runs instead")
+K, _KERNELS = networks.kernels()
+
+
+@pytest.fixture
+def _numba_kernels() -> None:
+    require_compiled(K is not None, f"numba kernels unavailable: {_KERNELS}")
+
+
+needs_numba = pytest.mark.usefixtures("_numba_kernels")
 
 
 def _data(seed: int, n: int = 40) -> tuple[np.ndarray, np.ndarray]:
