@@ -126,3 +126,48 @@ def test_ctrl_c_in_a_table_keeps_the_finished_trials_of_every_row_and_counts_the
         resumed = json.loads((Path(r["run_dir"]) / "summary.json").read_text())["per_trial"]
         uninterrupted = json.loads((tmp_path / "whole" / Path(r["run_dir"]).name / "summary.json").read_text())
         assert resumed == uninterrupted["per_trial"]
+
+
+def test_reproduce_resumes_through_the_cli_after_ctrl_c(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`kneetune reproduce` interrupted (Ctrl-C in the third trial), then the same command again."""
+    from kneetune.tuning import experiment
+
+    monkeypatch.setattr(tune_cli, "simulator_factory", lambda backend: fake_factory)
+    run_one = experiment.run_one
+    calls = {"n": 0}
+
+    def interrupted_in_the_third(*args: Any, **kwargs: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return run_one(*args, **kwargs)
+
+    def command(out: Path) -> list[str]:
+        return ["reproduce", "fpi-table4", "--trials", "2", "--max-cycles", "30", "--out", str(out), "--json"]
+
+    out = tmp_path / "t4"
+    monkeypatch.setattr(experiment, "run_one", interrupted_in_the_third)
+    first = CliRunner().invoke(app, command(out))
+    monkeypatch.setattr(experiment, "run_one", run_one)
+    assert first.exit_code == 130, first.output
+    assert first.stdout == ""
+    assert first.stderr.strip().splitlines()[-1] == (
+        f"kneetune: interrupted: stopped by Ctrl-C; kept 2 finished trials of 7 in {str(out)!r} (complete files; "
+        f"5 stopped or not started); to resume, rerun the same command with --out {out}")  # 3 rows + the source
+    kept = sorted(out.glob("*/trials/trial_*[0-9].*"))
+    assert len(kept) == 4  # two trials, their record and summary
+    stamps = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in kept}
+    again = CliRunner().invoke(app, command(out))
+    assert again.exit_code == 0, again.output
+    assert {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in kept} == stamps  # resumed, not rerun
+    whole = CliRunner().invoke(app, command(tmp_path / "whole"))
+    assert whole.exit_code == 0, whole.output
+
+    def rows(res: Any) -> list[dict[str, Any]]:
+        return [{k: v for k, v in r.items() if k != "run_dir"} for r in json.loads(res.stdout)["rows"]]
+
+    assert rows(again) == rows(whole) and all(r["trials"] == 2 for r in rows(again))
+    for row in json.loads(again.stdout)["rows"]:
+        run = Path(row["run_dir"])
+        resumed = json.loads((run / "summary.json").read_text())["per_trial"]
+        assert resumed == json.loads((tmp_path / "whole" / run.name / "summary.json").read_text())["per_trial"]
