@@ -194,3 +194,27 @@ def test_missing_sdk_gives_one_line_naming_the_extra():
         assert "kneetune[osl]" in str(exc) and "\n" not in str(exc)
     else:
         pytest.skip("the SDK is installed here")
+
+
+def test_the_virtual_legs_logged_commands_are_the_limiters_output_at_the_device(tmp_path):
+    """The SDK path: each logged tick's K, B, theta_e after the limiter obey its rules and are what
+    the virtual actpack rendered (read from the per-cycle Parquet logs)."""
+    require_sdk()
+    import pyarrow.parquet as pq
+
+    from kneetune.hardware.dephy import DephyUnits
+    from kneetune.hardware.direct import subject_limits
+    from kneetune.hardware.run import RunOptions, run_virtual_leg
+    from kneetune.subjects import make_subject
+    from tests.hardware.limiter_log import check_commands
+
+    run_virtual_leg(_cfg(4), LegSettings(), RunOptions(paced=False, out_dir=tmp_path))
+    limits = subject_limits(make_subject("adult"))
+    files = sorted((tmp_path / "cycles").glob("cycle_*.parquet"))
+    assert len(files) >= 4
+    ramped, shift, switches = 0, 0.0, 0
+    for f in files:
+        t = pq.read_table(f)
+        r = check_commands({name: t.column(name).to_numpy() for name in t.column_names}, limits, DephyUnits(41.5))
+        ramped, shift, switches = ramped + r.active[16], max(shift, r.max_theta_e_shift_rad), switches + r.switches
+    assert ramped > 0 and shift > 0.5 and switches >= 3 * len(files)
