@@ -126,12 +126,16 @@ def test_airborne_knee_dynamics_match_a_rigid_body_reference():
 
     The reference values come from an independent Lagrangian model of the same
     5-segment chain (numerical mass matrix, RK4 at 1/3000 s; built while
-    debugging the prescribed hip acceleration, see docs/simulation-opensim.md).
+    debugging the prescribed hip acceleration, see docs/simulation-opensim.md):
+    tests/sim/lagrangian_walker.py, which regenerates them
+    (``python -m tests.sim.lagrangian_walker``; checked by test_lagrangian_reference.py).
     """
+    from tests.sim.lagrangian_walker import REFERENCE_DEG, TICKS
+
     p = OpenSimPhysics(airborne())
     obs = run_ticks(p, 60)
-    knee_deg = np.degrees(obs[[10, 30, 60]][:, [1, 3]])
-    reference = np.array([[13.123, 19.781], [21.517, 44.843], [27.358, 89.225]])
+    knee_deg = np.degrees(obs[list(TICKS)][:, [1, 3]])
+    reference = np.array(REFERENCE_DEG)
     np.testing.assert_allclose(knee_deg, reference, atol=0.01)
 
 
