@@ -16,7 +16,12 @@ from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 @pytest.mark.parametrize(("mass", "height"), list(itertools.product(ADULT_MASS_RANGE_KG, ADULT_HEIGHT_RANGE_M)))
 def test_adult_sizes_walk_cleanly(mass, height):
     s = make_subject("adult", mass_kg=mass, height_m=height)
-    assert s.body_mass_kg == pytest.approx(0.971 * mass, rel=1e-6)  # feet are massless contact spheres
+    # Winter's segment masses as fractions of body mass: head-arms-trunk 0.678 (on the pelvis),
+    # thigh 0.100 and shank 0.0465 per leg; the feet (0.0145 each) are massless contact spheres,
+    # so the walker carries 0.678 + 2 (0.100 + 0.0465) = 0.971 of the person's mass
+    walker_fraction = 0.678 + 2 * (0.100 + 0.0465)
+    assert walker_fraction == pytest.approx(1.0 - 2 * 0.0145)
+    assert s.body_mass_kg == pytest.approx(walker_fraction * mass, rel=1e-6)
     res = make_simulator("mujoco", s).walk(s.nominal_impedance)
     assert not res.fell, res.fall_reason
     assert clean_cycle_violations(res.cycles[0].prosthetic) == []

@@ -12,10 +12,15 @@ from kneetune.phases import PHASE_NAMES
 from kneetune.sim.registry import make_simulator
 from kneetune.subjects.model import Subject
 
-#: agreement tolerances of the conformance test (issue 2): chosen from the
-#: measured differences (docs/simulation.md), never wider than 5 deg / 15 %.
-PEAK_TOLERANCE_DEG = 5.0
-DURATION_TOLERANCE_FRAC = 0.15
+#: agreement tolerances of the conformance test (tests/sim/test_cross_engine.py): the measured
+#: differences at nominal impedance (docs/simulation.md: peaks 3.41 deg, tutorial STF; durations
+#: 10.5 %, adult STF) plus a margin of about 15 % of them (0.6 deg, 1.5 points), so that a change
+#: to either walker that moves the engines apart by more than that fails and is measured anew.
+#: The engines differ by more than the tuning tolerance (1.5 deg, 2 %) by design: OpenSim's heel
+#: contact is stiffer and more dissipative (docs/simulation-opensim.md); the tuners' figures are
+#: per engine, never carried from one engine to the other.
+PEAK_TOLERANCE_DEG = 4.0
+DURATION_TOLERANCE_FRAC = 0.12
 
 
 @dataclass(frozen=True)
