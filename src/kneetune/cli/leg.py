@@ -78,12 +78,13 @@ def leg_run(
     with user_errors():
         fault = FaultSpec.parse(inject) if inject else None
     output_dir(out, "--out")
-    _sdk()
-    if config is not None:
+    if config is not None:  # the leg.toml (limits within the actuator's ceilings) before anything else
         with user_errors():
             from kneetune.hardware.config import load_leg_config
 
             load_leg_config(config)
+    _sdk()
+    if config is not None:
         fail("tuning on a real leg is not enabled in this version: run `kneetune leg check --config` and the "
              "checklist in docs/hardware.md; the control path is exercised on the virtual leg")
     with user_errors():
@@ -96,9 +97,12 @@ def leg_run(
             result = run_virtual_leg(cfg, settings, RunOptions(paced=not fast, fault=fault, out_dir=out, trial=trial))
         except Interrupted as exc:
             print(exc.line, file=sys.stderr)
-            raise typer.Exit(EXIT_SIGINT) from None
+            raise typer.Exit(exc.code) from None
+    code = int(result["exit_code"])
     if json_out:
         print_json(result)
+        if code:
+            raise typer.Exit(code)
         return
     rate = result["rate_hz_mean"]
     print(f"virtual leg, {result['subject']}, {result['tuner']}: "
@@ -108,6 +112,12 @@ def leg_run(
              if rate else "")
           + "".join(f"; {t['source']}: {t['reason']} at {t['t_s']:.2f} s, safe within {t['safe_within_ticks']} ticks"
                     for t in result["watchdog_trips"]))
+    if code:
+        from kneetune.hardware.run import EXIT_CODES
+
+        print(f"kneetune: leg: exit {code}: {EXIT_CODES[code]}"
+              + (f"; incidents in {result['events']}" if result["events"] else ""), file=sys.stderr)
+        raise typer.Exit(code)
 
 
 def leg_check(

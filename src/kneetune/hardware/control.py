@@ -48,7 +48,9 @@ from kneetune.hardware.limits import CommandLimiter, CommandLimits
 from kneetune.hardware.shm import (
     COL,
     EVENT_TRIP,
+    EVENT_TUNER_MISS,
     EVENT_TUNER_REVERT,
+    S_DUE,
     S_HEARTBEAT,
     S_HEEL_STRIKES,
     S_LAST_GOOD,
@@ -262,6 +264,7 @@ class ControlLoop:
         c[COL["tuner_misses"]][i] = self.misses
         c[COL["compute_us"]][i] = (self._wall() - t0) * 1e6
         self.ring.commit()
+        st[S_DUE] = t0 - late_ms * 1e-3
         st[S_HEARTBEAT] = k + 1
         st[S_WALL] = self._wall()
         return keep
@@ -299,6 +302,7 @@ class ControlLoop:
         if self._awaiting:
             self.misses += 1
             st[S_MISSES] = self.misses
+            self.status.add_event(EVENT_TUNER_MISS, t, self.misses, -1, int(st[S_HEARTBEAT]))
             if self.misses == self._max_misses:
                 self.fsm.set_impedance(self.initial)
                 self.cmd_id = 0  # the initial impedance
@@ -383,11 +387,12 @@ def run_loop(loop: ControlLoop, pacer: RealtimePacer | FreeRunPacer, *, stop: Ca
     return k
 
 
-def wait_started(status: Status, timeout_s: float) -> bool:
-    """Fast mode: wait for the tuner's first command before walking (deterministic start)."""
+def wait_started(status: Status, timeout_s: float, stop: Callable[[], bool] | None = None) -> bool:
+    """Fast mode: wait for the tuner's first command before walking (deterministic start);
+    False on the timeout or when ``stop()`` is true (the parent is gone)."""
     end = time.monotonic() + timeout_s
     while status.a[S_STARTED] == 0 and status.a[S_STOP_REQUEST] == 0:
-        if time.monotonic() > end:
+        if time.monotonic() > end or (stop is not None and stop()):
             return False
         time.sleep(0.0005)
     return True

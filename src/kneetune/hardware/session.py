@@ -36,24 +36,31 @@ import numpy as np
 
 from kneetune.hardware.control import FreeRunPacer, RealtimePacer, run_loop, wait_started
 from kneetune.hardware.direct import LegSettings, control_config, make_fsm
+from kneetune.hardware.lifeline import die_with_parent
 from kneetune.hardware.plant import REG_N, Fault, FaultSpec, VirtualPlant
 from kneetune.hardware.shm import (
+    EVENT_PARENT_GONE,
+    EVENT_SAFE_STOP,
     EVENT_TRIP,
     EVENT_TUNER_REVERT,
     EVENT_WATCHDOG,
     S_EXIT,
+    S_PARENT_GONE_TICK,
     S_READY,
     S_RT,
     S_SIGINT_TICK,
     S_SIGINT_WALL,
     S_STATE,
+    S_STOP_CAUSE,
     S_STOP_REQUEST,
     S_STOP_TICK,
     S_STOPPED_WALL,
+    S_WALL,
     STATE_RUNNING,
     STATE_STARTING,
     STATE_STOPPED,
     STATE_TRIPPED,
+    STOP_PARENT_GONE,
     Mailbox,
     Ring,
     Status,
@@ -62,7 +69,7 @@ from kneetune.hardware.shm import (
     session_dir,
 )
 from kneetune.hardware.supervisor import Trip
-from kneetune.hardware.watchdog import WatchdogSpec, watchdog_main
+from kneetune.hardware.watchdog import PACED_DEADLINE_PERIODS, UNPACED_DEADLINE_S, WatchdogSpec, watchdog_main
 from kneetune.impedance import Impedance
 
 EXIT_SIGINT = 130
@@ -86,6 +93,8 @@ class ControlSpec:
     """SCHED_FIFO priority asked for the paced control process (0: normal scheduling)."""
     max_heel_strikes: int = 1_000_000
     start_timeout_s: float = 60.0
+    parent_pid: int = 0
+    """The command that started the control process: it stops when that one is gone (0: do not watch)."""
 
 
 def _subject(spec: ControlSpec) -> Any:
@@ -96,14 +105,21 @@ def _subject(spec: ControlSpec) -> Any:
 
 def control_main(spec: ControlSpec) -> None:
     """Control process entry (virtual leg)."""
-    sigint = {"wall": 0.0}
+    stop_signal = {"wall": 0.0, "signum": 0}
+    shared: list[Status] = []
 
-    def on_sigint(signum: int, frame: Any) -> None:
-        del signum, frame
-        if not sigint["wall"]:
-            sigint["wall"] = time.monotonic()
+    def on_signal(signum: int, frame: Any) -> None:
+        del frame
+        if not stop_signal["wall"]:
+            stop_signal["wall"] = time.monotonic()
+            stop_signal["signum"] = signum
+        for st in shared:  # also ends a wait at a heel strike (fast mode) at once
+            st.a[S_STOP_REQUEST] = 1
 
-    signal.signal(signal.SIGINT, on_sigint)
+    # SIGTERM (a scheduler, `timeout`, or the kernel when the parent dies) is handled like SIGINT
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    line = die_with_parent(spec.parent_pid) if spec.parent_pid else None
     from kneetune.hardware.io import SdkLegIO
     from kneetune.hardware.virtual_sdk import virtual_devices
     from kneetune.sim.registry import make_physics
@@ -120,6 +136,10 @@ def control_main(spec: ControlSpec) -> None:
     io = SdkLegIO(act, enc, cell, other_loadcell=other, units=plant.units, plant=plant)
     ring = Ring.shared(path, create=False)
     status = Status.shared(path, create=False)
+    status.a[S_PARENT_GONE_TICK] = -1
+    shared.append(status)
+    if stop_signal["wall"]:
+        status.a[S_STOP_REQUEST] = 1
     hist = block(path, "periods", HIST_BINS, create=False)
     initial = Impedance.from_vector(np.asarray(spec.initial))
     from kneetune.hardware.control import ControlLoop
@@ -128,9 +148,15 @@ def control_main(spec: ControlSpec) -> None:
                        Mailbox.shared(path, create=False), status, fault_tick=lambda: plant.fault_first_tick)
     pacer: RealtimePacer | FreeRunPacer = RealtimePacer(cfg.rate_hz) if spec.paced else FreeRunPacer()
     status.a[S_RT] = request_realtime(spec.realtime_priority) if spec.paced else 0
+
+    def orphaned() -> bool:
+        return line is not None and not line.parent_alive()
+
     status.a[S_READY] = 1
-    if not spec.paced and not wait_started(status, spec.start_timeout_s):
+    if not spec.paced and not wait_started(status, spec.start_timeout_s, stop=orphaned):
         status.a[S_STATE] = STATE_STOPPED
+        if orphaned():
+            remove_session(path)
         return
     stall = spec.fault is not None and spec.fault.fault is Fault.CONTROL_STALL
 
@@ -140,9 +166,20 @@ def control_main(spec: ControlSpec) -> None:
                 time.sleep(1.0)
 
     def stop() -> bool:
-        if sigint["wall"]:
-            status.a[S_SIGINT_WALL] = sigint["wall"]
-            status.a[S_SIGINT_TICK] = status.a[0]
+        """Checked before every tick: a signal, or the parent gone (then this tick commands the safe state)."""
+        st = status.a
+        gone = orphaned()
+        if gone:
+            st[S_PARENT_GONE_TICK] = st[0]
+            status.add_event(EVENT_PARENT_GONE, float(st[0]) / cfg.rate_hz, 0, -1, int(st[0]))
+        if stop_signal["wall"]:
+            st[S_SIGINT_WALL] = stop_signal["wall"]
+            st[S_SIGINT_TICK] = st[0]
+            st[S_STOP_CAUSE] = STOP_PARENT_GONE if gone and stop_signal["signum"] == signal.SIGTERM \
+                else stop_signal["signum"]
+            return True
+        if gone:
+            st[S_STOP_CAUSE] = STOP_PARENT_GONE
             return True
         return False
 
@@ -150,11 +187,24 @@ def control_main(spec: ControlSpec) -> None:
                      hist=hist if spec.paced else None)
     loop.safe_stop()
     st = status.a
-    st[S_STOP_TICK] = ticks
     st[S_STOPPED_WALL] = time.monotonic()
-    code = EXIT_SIGINT if sigint["wall"] else 0
+    st[S_STOP_TICK] = ticks
+    signum = int(stop_signal["signum"])
+
+    def beat() -> None:
+        st[S_WALL] = time.monotonic()
+
+    gone = line is not None and (orphaned() or (signum == signal.SIGTERM and line.parent_gone_within(0.5, beat)))
+    if gone and st[S_STOP_CAUSE] != STOP_PARENT_GONE:  # the death signal came before getppid() changed
+        st[S_PARENT_GONE_TICK] = ticks
+        st[S_STOP_CAUSE] = STOP_PARENT_GONE
+        status.add_event(EVENT_PARENT_GONE, ticks / cfg.rate_hz, 0, -1, ticks)
+    status.add_event(EVENT_SAFE_STOP, ticks / cfg.rate_hz, int(st[S_STOP_CAUSE]), -1, ticks)
+    code = 128 + signum if signum else (128 + signal.SIGTERM if st[S_STOP_CAUSE] == STOP_PARENT_GONE else 0)
     st[S_EXIT] = code
     st[S_STATE] = STATE_STOPPED
+    if gone:
+        remove_session(path)  # nobody else is left to remove it (the watchdog does too, whichever is last)
     sys.exit(code)
 
 
@@ -222,8 +272,14 @@ class Session:
 
 def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, *, paced: bool,
                   fault: FaultSpec | None = None, mass_kg: float | None = None, height_m: float | None = None,
-                  watchdog_timeout_ticks: int | None = None, max_heel_strikes: int = 1_000_000) -> Session:
-    """Create the shared blocks and start the control and watchdog processes."""
+                  watchdog_deadline_s: float | None = None, max_heel_strikes: int = 1_000_000,
+                  events_dir: Path | None = None) -> Session:
+    """Create the shared blocks and start the control and watchdog processes.
+
+    Both die with this process (:mod:`kneetune.hardware.lifeline`).  The watchdog's deadline
+    defaults to :data:`~kneetune.hardware.watchdog.PACED_DEADLINE_PERIODS` control periods
+    paced and :data:`~kneetune.hardware.watchdog.UNPACED_DEADLINE_S` unpaced.  ``events_dir``: where
+    the watchdog writes the events left when this process dies (its ``events.jsonl``)."""
     path = session_dir()
     Ring.shared(path, create=True)
     Mailbox.shared(path, create=True)
@@ -232,18 +288,19 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
     block(path, "periods", HIST_BINS, create=True)
     ctx = mp.get_context("spawn")
     spec = ControlSpec(str(path), subject_name, mass_kg, height_m, tuple(float(v) for v in initial.to_vector()),
-                       settings, fault, paced, max_heel_strikes=max_heel_strikes)
+                       settings, fault, paced, max_heel_strikes=max_heel_strikes, parent_pid=os.getpid())
     control = ctx.Process(target=control_main, args=(spec,), name="kneetune-control", daemon=True)
     control.start()
     from kneetune.subjects import make_subject
 
     subj = make_subject(subject_name, mass_kg=mass_kg, height_m=height_m)
     sv = settings.supervisor
-    if watchdog_timeout_ticks is None:
-        # paced: 15 periods (50 ms at 300 Hz) without a tick; unpaced ticks are not periodic: 1 s
-        watchdog_timeout_ticks = 15 if paced else int(subj.control_rate_hz)
-    wspec = WatchdogSpec(str(path), subj.control_rate_hz, watchdog_timeout_ticks, int(control.pid or 0),
-                         sv.safe_stiffness_nm_per_rad, sv.safe_damping_nms_per_rad, settings.gear_ratio, True)
+    if watchdog_deadline_s is None:
+        watchdog_deadline_s = PACED_DEADLINE_PERIODS / subj.control_rate_hz if paced else UNPACED_DEADLINE_S
+    wspec = WatchdogSpec(str(path), subj.control_rate_hz, watchdog_deadline_s, int(control.pid or 0),
+                         sv.safe_stiffness_nm_per_rad, sv.safe_damping_nms_per_rad, settings.gear_ratio, True,
+                         paced=paced, parent_pid=os.getpid(), events_dir=str(events_dir or ""),
+                         realtime_priority=spec.realtime_priority + 10 if paced and spec.realtime_priority else 0)
     watchdog = ctx.Process(target=watchdog_main, args=(wspec,), name="kneetune-watchdog", daemon=True)
     watchdog.start()
     source = ProcessSource(path, control, paced)
@@ -276,16 +333,22 @@ def timing(path: Path, rate_hz: float, ticks: int, wall_s: float, ticks_at_start
 
 
 def trips(status: Status) -> list[dict[str, Any]]:
-    """The run's safety events as the JSON's ``watchdog_trips``."""
+    """The run's safety events as the JSON's ``watchdog_trips`` (tuner misses and the parent's
+    death are in ``events.jsonl``, not here)."""
     out = []
-    for kind, t, reason, fault_tick, safe_tick in status.events():
+    for kind, t, reason, fault_tick, safe_tick, wall_ms in status.events():
         if kind == EVENT_TUNER_REVERT:
             text, within = "tuner missed its heel strikes: initial impedance restored", 0
-        else:
+        elif kind in (EVENT_TRIP, EVENT_WATCHDOG):
             text = Trip(reason).text
             within = max(0, safe_tick - fault_tick) if fault_tick >= 0 else 0
+        else:
+            continue
         source = {EVENT_TRIP: "supervisor", EVENT_TUNER_REVERT: "control", EVENT_WATCHDOG: "watchdog"}[kind]
-        out.append({"t_s": t, "reason": text, "safe_within_ticks": within, "source": source})
+        row: dict[str, Any] = {"t_s": t, "reason": text, "safe_within_ticks": within, "source": source}
+        if kind == EVENT_WATCHDOG:
+            row["wall_ms"] = wall_ms
+        out.append(row)
     return out
 
 

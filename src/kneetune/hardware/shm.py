@@ -200,9 +200,14 @@ S_STARTED = 16  #: the tuner posted its first command (fast mode waits for it)
 S_N_EVENTS = 17
 S_READY = 18  #: the control process built its devices and waits or runs
 S_RT = 19  #: real-time priority granted to the control process (0: none)
-S_EVENTS = 20
-EVENT_FIELDS = 5  #: kind, t_s, reason code, fault tick, safe tick
-MAX_EVENTS = 16
+S_DUE = 20  #: wall time (time.monotonic) at which the last tick was due (paced grid)
+S_STOP_CAUSE = 21  #: why the control process stopped: 0 asked / ended, else the signal number, or STOP_PARENT_GONE
+S_PARENT_GONE_TICK = 22  #: tick at which the control process found its parent gone (-1: never)
+S_EVENTS_LOGGED = 23  #: events copied into events.jsonl so far (the tuner process, then the watchdog)
+S_EVENTS = 24
+EVENT_FIELDS = 6  #: kind, t_s, reason code, fault tick, safe tick, reaction in ms of wall time (-1: not measured)
+MAX_EVENTS = 64
+STOP_PARENT_GONE = 1000
 S_N = S_EVENTS + EVENT_FIELDS * MAX_EVENTS
 
 STATE_STARTING = 0
@@ -213,6 +218,9 @@ STATE_STOPPED = 3
 EVENT_TRIP = 1
 EVENT_TUNER_REVERT = 2
 EVENT_WATCHDOG = 3
+EVENT_TUNER_MISS = 4
+EVENT_PARENT_GONE = 5
+EVENT_SAFE_STOP = 6  #: the control process stopped: safe impedance, actuator stopped (reason: S_STOP_CAUSE)
 
 
 class Status:
@@ -229,22 +237,35 @@ class Status:
     def shared(cls, path: Path, *, create: bool) -> Status:
         return cls(block(path, "status", S_N, create=create))
 
-    def add_event(self, kind: int, t_s: float, reason: int, fault_tick: int, safe_tick: int) -> None:
+    def add_event(self, kind: int, t_s: float, reason: int, fault_tick: int, safe_tick: int,
+                  wall_ms: float = -1.0) -> None:
+        """Record an event (the fields are written before the count is raised: a reader never sees
+        half an event).  The block holds :data:`MAX_EVENTS`; later ones are counted in
+        :meth:`dropped`, never written past the end."""
         a = self.a
         n = int(a[S_N_EVENTS])
-        if n >= MAX_EVENTS:
-            return
-        i = S_EVENTS + EVENT_FIELDS * n
-        a[i:i + EVENT_FIELDS] = (kind, t_s, reason, fault_tick, safe_tick)
+        if n < MAX_EVENTS:
+            i = S_EVENTS + EVENT_FIELDS * n
+            a[i] = kind
+            a[i + 1] = t_s
+            a[i + 2] = reason
+            a[i + 3] = fault_tick
+            a[i + 4] = safe_tick
+            a[i + 5] = wall_ms
         a[S_N_EVENTS] = n + 1
 
-    def events(self) -> list[tuple[int, float, int, int, int]]:
+    def dropped(self) -> int:
+        """Events that did not fit in the block."""
+        return max(0, int(self.a[S_N_EVENTS]) - MAX_EVENTS)
+
+    def events(self, start: int = 0) -> list[tuple[int, float, int, int, int, float]]:
+        """Events ``start ..`` (kind, t_s, reason, fault tick, safe tick, reaction [ms] or -1)."""
         a = self.a
         out = []
-        for n in range(int(a[S_N_EVENTS])):
+        for n in range(start, min(int(a[S_N_EVENTS]), MAX_EVENTS)):
             i = S_EVENTS + EVENT_FIELDS * n
-            kind, t, reason, ft, st = (float(v) for v in a[i:i + EVENT_FIELDS])
-            out.append((int(kind), t, int(reason), int(ft), int(st)))
+            kind, t, reason, ft, st, ms = (float(v) for v in a[i:i + EVENT_FIELDS])
+            out.append((int(kind), t, int(reason), int(ft), int(st), ms))
         return out
 
     def get(self, field: int) -> float:
