@@ -3,9 +3,6 @@
 import dataclasses
 import os
 import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -96,18 +93,19 @@ def test_watchdog_takes_over_a_hung_control_process():
     assert out["control_exit"] == -signal.SIGKILL
 
 
-def test_sigint_stops_the_actuator_within_one_period_and_exits_130():
+def test_sigint_stops_the_actuator_within_one_period_and_exits_130(tmp_path):
     require_sdk()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "kneetune.cli.main", "leg", "run", "--virtual", "--max-cycles", "1000"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        env={**os.environ, "PYTHONPATH": "src"},
-        # a child of a background job inherits SIGINT ignored: restore the terminal's default
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
-    time.sleep(8.0)
-    os.killpg(proc.pid, signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    from tests.hardware.legproc import start_leg, wait_ticking
+
+    proc = start_leg(tmp_path)
+    try:
+        wait_ticking(proc)  # the leg walks (not a fixed sleep: a loaded machine starts it late)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert proc.returncode == 130, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "within one" in lines[0], err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sys
 from pathlib import Path
@@ -130,27 +131,37 @@ def leg_check(
     """Read every sensor and report units and signs before anything moves (nothing is commanded)."""
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")
+    leg_cfg = None
+    if config is not None:  # the leg.toml and its device files before the SDK is touched
+        with user_errors():
+            from kneetune.hardware.config import load_leg_config
+            from kneetune.hardware.ports import check_ports
+
+            leg_cfg = load_leg_config(config)
+            check_ports(leg_cfg)
     _sdk()
     with user_errors():
-        if virtual:
+        if leg_cfg is None:
             from kneetune.hardware.check import check_virtual
 
             readings = check_virtual(subject, samples)
         else:
-            assert config is not None
             from kneetune.hardware.check import check_leg
-            from kneetune.hardware.config import load_leg_config, real_devices
+            from kneetune.hardware.config import real_devices
             from kneetune.hardware.io import SdkLegIO
+            from kneetune.hardware.ports import sdk_output_captured
 
-            cfg = load_leg_config(config)
-            act, enc, cell = real_devices(cfg)
-            io = SdkLegIO(act, enc, cell)
-            for dev in (act, enc, cell):
-                dev.start()
+            with sdk_output_captured(leg_cfg.actuator_port):
+                act, enc, cell = real_devices(leg_cfg)
+                io = SdkLegIO(act, enc, cell)
+                for dev in (act, enc, cell):
+                    dev.start()
             try:
-                readings = check_leg(io, samples=samples, body_weight_n=9.80665 * cfg.body_mass_kg)
+                with sdk_output_captured(leg_cfg.actuator_port):
+                    readings = check_leg(io, samples=samples, body_weight_n=9.80665 * leg_cfg.body_mass_kg)
             finally:
-                io.stop()
+                with contextlib.suppress(Exception), sdk_output_captured(leg_cfg.actuator_port):
+                    io.stop()
     ok = all(r.ok for r in readings)
     if json_out:
         print_json({"ok": ok, "virtual": virtual, "readings": [r.to_dict() for r in readings]})

@@ -2,13 +2,15 @@
 
 Top-level keys are the fields of :class:`LegConfig`; the tables ``[limits]``
 and ``[supervisor]`` are :class:`~kneetune.hardware.limits.CommandLimits`
-and :class:`~kneetune.hardware.supervisor.SupervisorConfig`.  See
+and :class:`~kneetune.hardware.supervisor.SupervisorConfig`; no limit may exceed the
+actuator's documented ceiling (:mod:`kneetune.hardware.ceilings`).  See
 docs/hardware.md for the checklist (homing, load-cell calibration, limits)
 and ``configs/leg/osl-knee.toml`` for an example.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.fileio import read_toml
+from kneetune.hardware.ceilings import check_limits
 from kneetune.hardware.limits import CommandLimits
 from kneetune.hardware.supervisor import SupervisorConfig
 from kneetune.tuning.config import from_mapping
@@ -53,6 +56,9 @@ class LegConfig:
             raise ValueError(f"leg fsm {self.fsm!r} is not one of prosthesis, two-foot")
         if not (20.0 <= self.body_mass_kg <= 200.0):
             raise ValueError(f"body_mass_kg = {self.body_mass_kg} is outside [20, 200] kg")
+        if not (math.isfinite(self.gear_ratio) and self.gear_ratio > 0):
+            raise ValueError(f"gear_ratio = {self.gear_ratio} must be a positive number")
+        check_limits(self.limits, self.supervisor, self.gear_ratio)
 
 
 def load_leg_config(path: str | Path) -> LegConfig:

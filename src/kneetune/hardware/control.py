@@ -194,7 +194,7 @@ class ControlLoop:
                 self.fsm.reset(t, Phase.STF)
                 self.limiter.reset(io.angle_rad)
                 sv.reset(io.angle_rad)
-            sv.check(io.angle_rad, io.velocity_rad_per_s, io.motor_angle_rad, period_s)
+            sv.check(io.angle_rad, io.velocity_rad_per_s, io.motor_angle_rad, period_s, io.torque_nm)
         fsm = self.fsm
         if sv.tripped:
             if self._tripped_ticks < 0:

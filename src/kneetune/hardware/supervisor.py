@@ -3,10 +3,15 @@
 Checked on every tick before the FSM runs (the FSM never sees a bad reading):
 
 * the knee angle and velocity are finite and inside their ranges;
-* the joint encoder is not frozen: its reading is bit-identical for
-  ``frozen_ticks`` ticks while the motor-side angle (motor encoder / gear
-  ratio) moved more than ``frozen_motion_rad`` (a frozen encoder is
-  harmless, and undetectable, while the joint does not move);
+* the joint encoder is not frozen: its reading has stayed bit-identical
+  for ``frozen_ticks`` ticks while the motor side says the joint moved more
+  than ``frozen_motion_rad`` meanwhile: the motor-side angle (motor encoder
+  over the gear ratio) minus what the change of torque explains through the
+  transmission's series stiffness (the OSL's spring disks; infinite on a
+  rigid transmission), counted from the last distinct joint reading.  A
+  knee that is still (standing, or at the extension stop with the series
+  spring loaded) keeps identical readings and never trips; a frozen encoder
+  is harmless, and undetectable, while the joint does not move;
 * no SDK exception was raised while reading (reported by the caller);
 * the loop is on time: a tick whose period exceeds ``late_factor`` control
   periods is late, and ``late_ticks_to_trip`` late ticks in a row trip.
@@ -67,10 +72,15 @@ class SupervisorConfig:
     """Highest plausible knee angle [rad]."""
     max_speed_rad_per_s: float = 20.0
     """Largest plausible |knee velocity| [rad/s] (swing peaks at about 7 rad/s)."""
-    frozen_ticks: int = 3
-    """A reading bit-identical for this many ticks is suspect ..."""
-    frozen_motion_rad: float = 0.005
-    """... and frozen when the motor-side angle moved more than this meanwhile [rad]."""
+    frozen_ticks: int = 1
+    """Joint readings identical to the last distinct one for this many ticks are suspect ..."""
+    frozen_motion_rad: float = 0.0015
+    """... and frozen when the motor side moved the joint more than this meanwhile [rad]
+    (4 counts of the OSL's 14-bit AS5048B joint encoder, 0.086 deg: a real encoder repeats
+    its reading only while the joint moves less than one count per tick)."""
+    series_stiffness_nm_per_rad: float = math.inf
+    """Series stiffness between the motor side and the joint [N m/rad] (inf: rigid); the
+    spring's deflection Δtorque / stiffness is not joint motion."""
     late_factor: float = 2.0
     """A tick whose period exceeds late_factor control periods is late."""
     late_ticks_to_trip: int = 3
@@ -86,6 +96,9 @@ class SupervisorConfig:
         if not (math.isfinite(self.angle_min_rad) and math.isfinite(self.angle_max_rad)
                 and self.angle_min_rad < self.angle_max_rad):
             raise ValueError(f"supervisor angle range [{self.angle_min_rad}, {self.angle_max_rad}] rad is invalid")
+        if not self.series_stiffness_nm_per_rad > 0:
+            raise ValueError(f"supervisor series_stiffness_nm_per_rad = {self.series_stiffness_nm_per_rad} "
+                             "must be positive (inf: rigid)")
         for name in ("max_speed_rad_per_s", "frozen_motion_rad", "safe_stiffness_nm_per_rad",
                      "safe_damping_nms_per_rad"):
             v = getattr(self, name)
@@ -112,12 +125,17 @@ class Supervisor:
         self.safe_theta = theta_rad
         self.last_good = theta_rad
         self._prev = math.nan
+        self._prev_motor = math.nan
+        self._prev_torque = 0.0
         self._same = 0
         self._motor_at_freeze = math.nan
+        self._torque_at_freeze = 0.0
         self._late = 0
 
-    def check(self, theta: float, omega: float, motor_theta: float, period_s: float) -> Trip:
-        """Check one tick's readings; ``period_s``: wall time since the previous tick (0: unpaced)."""
+    def check(self, theta: float, omega: float, motor_theta: float, period_s: float,
+              torque_nm: float = 0.0) -> Trip:
+        """Check one tick's readings; ``period_s``: wall time since the previous tick (0: unpaced);
+        ``torque_nm``: the joint torque measured (or commanded) at this reading."""
         if self.tripped:
             return self.tripped
         c = self.config
@@ -138,16 +156,22 @@ class Supervisor:
         elif abs(omega) > c.max_speed_rad_per_s:
             trip, encoder_fault = Trip.VELOCITY_RANGE, True
         else:
+            if not math.isfinite(torque_nm):
+                torque_nm = self._prev_torque
             if theta == self._prev:
-                if self._same == 0:
-                    self._motor_at_freeze = motor_theta
+                if self._same == 0:  # from the last distinct reading on
+                    self._motor_at_freeze = self._prev_motor
+                    self._torque_at_freeze = self._prev_torque
                 self._same += 1
-                if (self._same + 1 >= c.frozen_ticks
-                        and abs(motor_theta - self._motor_at_freeze) > c.frozen_motion_rad):
+                moved = (motor_theta - self._motor_at_freeze) - (torque_nm - self._torque_at_freeze) \
+                    / c.series_stiffness_nm_per_rad
+                if self._same >= c.frozen_ticks and abs(moved) > c.frozen_motion_rad:
                     trip, encoder_fault = Trip.ENCODER_FROZEN, True
             else:
                 self._same = 0
             self._prev = theta
+            self._prev_motor = motor_theta
+            self._prev_torque = torque_nm
         if trip:
             self.trip(trip, motor_theta if encoder_fault else math.nan)
         elif self._same == 0:
