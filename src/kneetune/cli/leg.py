@@ -35,6 +35,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     leg_app.command("check")(leg_check)
     app.add_typer(leg_app, name="leg")
     bench_app.command("leg")(bench_leg)
+    bench_app.command("leg-faults")(bench_leg_faults)
 
 
 def _sdk() -> None:
@@ -209,4 +210,29 @@ def bench_leg(
     for r in res["timing"]:
         print(f"{'tuner running' if r['with_tuner'] else 'tuner idle':14s} {r['rate_hz_mean']:.2f} Hz, "
               f"p99 {r['period_p99_ms']:.2f} ms, max {r['period_max_ms']:.2f} ms, late ticks {r['late_ticks']}")
+    print(f"wrote {out}")
+
+
+def bench_leg_faults(
+    out: Annotated[Path, typer.Option(help="benchmarks file to update")] = Path("BENCHMARKS.md"),
+    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "adult",
+    stall_repeats: Annotated[int, typer.Option("--stall-repeats", min=1, max=100,
+                                               help="paced control-stall runs")] = 5,
+    sweep_step: Annotated[int, typer.Option("--sweep-step", min=1, max=100,
+                                            help="ticks between the frozen-encoder injection times")] = 3,
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Every injected fault's reaction in control ticks (BENCHMARKS.md 'leg-faults')."""
+    output_file(out, "--out", readable=True)
+    _sdk()
+    from kneetune.hardware.fault_bench import run_fault_benchmark
+
+    command = (f"kneetune bench leg-faults --subject {subject} --stall-repeats {stall_repeats} "
+               f"--sweep-step {sweep_step}")
+    with user_errors():
+        res = run_fault_benchmark(out, subject=subject, command=command, stall_repeats=stall_repeats,
+                                  sweep_step=sweep_step)
+    if json_out:
+        print_json(res)
+        return
     print(f"wrote {out}")

@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 
 from kneetune.hardware.direct import LegSettings
-from kneetune.hardware.plant import Fault, FaultSpec
 from kneetune.hardware.run import RunOptions, run_virtual_leg
 from kneetune.hardware.session import start_virtual, timing
 from kneetune.hardware.shm import COL
@@ -83,17 +82,6 @@ def loop_timing(subject: str, seconds: float, *, with_tuner: bool, seed: int = 0
     return out
 
 
-def fault_reactions(subject: str, at_s: float = 3.0, seed: int = 0) -> list[dict[str, Any]]:
-    cfg = ExperimentConfig(tuner="fpi", subject=subject, seed=seed)
-    cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=60))
-    rows = []
-    for fault in Fault:
-        out = run_virtual_leg(cfg, LegSettings(), RunOptions(paced=False, fault=FaultSpec(fault, at_s)))
-        rows.append({"fault": fault.value, "trips": out["watchdog_trips"], "stopped": out["stopped"],
-                     "state": out["control_state"], "leg_cycles": out["leg_cycles"]})
-    return rows
-
-
 def tuning_comparison(subject: str, trials: int, *, max_cycles: int = 500, seed: int = 0,
                       processes: bool = True, tuner: str = "fpi") -> dict[str, Any]:
     """Success of ``tuner`` on the episodic simulation, the direct leg and the virtual leg, same trials."""
@@ -143,12 +131,8 @@ def leg_section(timing_rows: list[dict[str, Any]], faults: list[dict[str, Any]],
                      f"{r['rate_hz_mean']:.2f} | {r['period_p99_ms']:.2f} | {r['period_max_ms']:.2f} | "
                      f"{r['late_ticks']} | {r['compute_us_mean']:.0f} / {r['compute_us_p99']:.0f} | "
                      f"300 Hz +-1 %, p99 <= 4 ms: {'met' if ok else 'MISSED'} |")
-    lines += ["", "Faults injected at 3 s on the unpaced virtual leg (reaction: control ticks from the first "
-              "faulty reading to the safe impedance; target: within one tick):", "",
-              "| fault | events (source: reason, ticks to safe) | leg stopped |", "|---|---|---|"]
-    for f in faults:
-        ev = "; ".join(f"{t['source']}: {t['reason']}, {t['safe_within_ticks']}" for t in f["trips"]) or "none"
-        lines.append(f"| {f['fault']} | {ev} | {f['stopped'] or '-'} |")
+    del faults  # their own section: kneetune bench leg-faults (written by this benchmark too)
+    lines += ["", "Fault reactions: section `leg-faults` (control ticks per fault)."]
     lines += ["", "Tuners (noise-free) on the same trials (same seeds and initial impedances): the episodic "
               "direct simulation (`kneetune tune`), the direct leg (the leg's control loop in one process, "
               "continuous walking, limiter and Dephy quantisation) and the virtual leg's processes. "
@@ -173,7 +157,9 @@ def run_leg_benchmark(out: str | Path, *, subject: str = "adult", seconds: float
                       max_cycles: int = 500, command: str = "kneetune bench leg",
                       tuners: tuple[str, ...] = ("fpi",)) -> dict[str, Any]:
     rows = [loop_timing(subject, seconds, with_tuner=True), loop_timing(subject, seconds, with_tuner=False)]
-    faults = fault_reactions(subject)
+    from kneetune.hardware.fault_bench import run_fault_benchmark
+
+    faults = run_fault_benchmark(out, subject=subject, command=command)
     tuning = [tuning_comparison(subject, trials, max_cycles=max_cycles, tuner=t) for t in tuners] if trials > 0 else []
-    update_section(out, "leg", leg_section(rows, faults, tuning, command))
+    update_section(out, "leg", leg_section(rows, [], tuning, command))
     return {"timing": rows, "faults": faults, "tuning": tuning}

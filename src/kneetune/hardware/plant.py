@@ -220,6 +220,11 @@ class VirtualPlant:
         self.encoder_vel_rad_per_s = vel
 
     @property
+    def frozen_reading_rad(self) -> float:
+        """The angle an injected frozen encoder keeps reporting (NaN before it froze)."""
+        return float(self._frozen[0])
+
+    @property
     def current_a(self) -> float:
         """Motor current the rendered torque needs [A]."""
         return self.torque_nm / (self.units.gear_ratio * 0.1133)
