@@ -114,6 +114,10 @@ def run_faults(subject: str = "adult", *, at_s: float = 3.0, seed: int = 0, stal
             "load": (load0, os.getloadavg()[0])}
 
 
+def _span(values: list[int]) -> str:
+    return str(values[0]) if min(values) == max(values) else f"{min(values)}-{max(values)}"
+
+
 def faults_section(res: dict[str, Any], command: str) -> str:
     from kneetune.report.benchmarks_md import section_preamble
 
@@ -133,13 +137,15 @@ def faults_section(res: dict[str, Any], command: str) -> str:
     for r in res["faults"]:
         trips = [t for t in r["trips"] if t["source"] in ("supervisor", "watchdog")]
         tick = str(trips[0]["safe_within_ticks"]) if trips else "-"
+        if r["fault"] == Fault.TUNER_STALL.value:
+            tick = "no safe state"
         lines.append(f"| {r['fault']} | {tick} | {r['exit_code']} | {how[r['fault']]} |")
     st = [s for s in res["control_stall"] if s["ticks"] is not None]
     ticks = [s["ticks"] for s in st]
     walls = [s["wall_ms"] for s in st if s["wall_ms"] is not None]
     if st:
         lines.append(f"| control-stall (paced, {len(res['control_stall'])} runs, SCHED_FIFO "
-                     f"{st[0]['realtime_priority']}) | {min(ticks)}-{max(ticks)} | {st[0]['exit_code']} | watchdog: "
+                     f"{st[0]['realtime_priority']}) | {_span(ticks)} | {st[0]['exit_code']} | watchdog: "
                      f"no tick for 2.5 periods (8.3 ms); {min(walls):.1f}-{max(walls):.1f} ms from the last tick to "
                      "the safe state |")
     sw = res["frozen_sweep"]

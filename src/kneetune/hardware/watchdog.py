@@ -75,8 +75,10 @@ from kneetune.hardware.supervisor import Trip
 #: paced deadline in control periods without a tick (2.5: the safe state 2 ticks after the stall, 3 with up to
 #: 3 ms of watchdog wake-up latency; a healthy tick may be up to about 5 ms late without a take-over)
 PACED_DEADLINE_PERIODS = 2.5
-#: unpaced (fast) virtual leg: ticks are not periodic and leg time stands still in a hang
-UNPACED_DEADLINE_S = 0.1
+#: unpaced (fast) virtual leg: its ticks are not periodic and its time stands still while the control process
+#: hangs (the safe state is in place before the next leg tick whatever the wall time), so the deadline only has to
+#: outlast a descheduled, not real-time, process on a loaded machine (100 ms did not: load 24 on 2 cores)
+UNPACED_DEADLINE_S = 1.0
 #: how long a control process whose parent is gone may take to stop by itself
 ORPHAN_GRACE_S = 0.5
 
