@@ -35,7 +35,6 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     leg_app.command("check")(leg_check)
     app.add_typer(leg_app, name="leg")
     bench_app.command("leg")(bench_leg)
-    bench_app.command("leg-faults")(bench_leg_faults)
 
 
 def _sdk() -> None:
@@ -184,10 +183,12 @@ def bench_leg(
     tuners: Annotated[str, typer.Option(help="comma-separated registered tuners for the tuning comparison "
                                              "(default: fpi, and newton where registered)", show_default=False)]
     = "",
+    faults_only: Annotated[bool, typer.Option("--faults-only", help="only the fault reactions in control ticks "
+                                                                    "(section 'leg-faults')")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Loop rate and p99 with a tuner process, fault reactions, tuners on the virtual leg vs direct (BENCHMARKS.md
-    'leg')."""
+    'leg' and 'leg-faults')."""
     from kneetune.hardware.trial import leg_tuners
 
     names = tuple(t for t in tuners.split(",") if t) if tuners else tuple(t for t in ("fpi", "newton")
@@ -197,6 +198,17 @@ def bench_leg(
         fail(f"--tuners {tuners!r}: {bad[0]!r} is not one of {', '.join(leg_tuners())}")
     output_file(out, "--out", readable=True)
     _sdk()
+    if faults_only:
+        from kneetune.hardware.fault_bench import run_fault_benchmark
+
+        with user_errors():
+            faults = run_fault_benchmark(out, subject=subject, command=f"kneetune bench leg --faults-only --subject "
+                                                                         f"{subject}")
+        if json_out:
+            print_json(faults)
+        else:
+            print(f"wrote {out}")
+        return
     from kneetune.hardware.bench import run_leg_benchmark
 
     command = (f"kneetune bench leg --subject {subject} --seconds {seconds:g} --trials {trials} "
@@ -212,27 +224,3 @@ def bench_leg(
               f"p99 {r['period_p99_ms']:.2f} ms, max {r['period_max_ms']:.2f} ms, late ticks {r['late_ticks']}")
     print(f"wrote {out}")
 
-
-def bench_leg_faults(
-    out: Annotated[Path, typer.Option(help="benchmarks file to update")] = Path("BENCHMARKS.md"),
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "adult",
-    stall_repeats: Annotated[int, typer.Option("--stall-repeats", min=1, max=100,
-                                               help="paced control-stall runs")] = 5,
-    sweep_step: Annotated[int, typer.Option("--sweep-step", min=1, max=100,
-                                            help="ticks between the frozen-encoder injection times")] = 3,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-) -> None:
-    """Every injected fault's reaction in control ticks (BENCHMARKS.md 'leg-faults')."""
-    output_file(out, "--out", readable=True)
-    _sdk()
-    from kneetune.hardware.fault_bench import run_fault_benchmark
-
-    command = (f"kneetune bench leg-faults --subject {subject} --stall-repeats {stall_repeats} "
-               f"--sweep-step {sweep_step}")
-    with user_errors():
-        res = run_fault_benchmark(out, subject=subject, command=command, stall_repeats=stall_repeats,
-                                  sweep_step=sweep_step)
-    if json_out:
-        print_json(res)
-        return
-    print(f"wrote {out}")

@@ -1,4 +1,4 @@
-"""``kneetune bench leg-faults``: every injected fault's reaction in control ticks (BENCHMARKS.md ``leg-faults``).
+"""``kneetune bench leg [--faults-only]``: each injected fault's reaction in control ticks (section ``leg-faults``).
 
 Reactions are tick counts, not wall times (the machine may be loaded):
 
@@ -160,7 +160,7 @@ def faults_section(res: dict[str, Any], command: str) -> str:
     return "\n".join(lines)
 
 
-def run_fault_benchmark(out: str | Path, *, subject: str = "adult", command: str = "kneetune bench leg-faults",
+def run_fault_benchmark(out: str | Path, *, subject: str = "adult", command: str = "kneetune bench leg --faults-only",
                         stall_repeats: int = 5, sweep_step: int = 3) -> dict[str, Any]:
     from kneetune.report.benchmarks_md import update_section
 
