@@ -174,3 +174,16 @@ def test_a_second_leg_run_into_the_same_out_is_refused_unless_it_is_the_same_run
 
     ev = read_events(tmp_path / "events.jsonl")
     assert ev[0]["event"] == "started" and ev[0]["attempt"] == 2 and ev[0]["seed"] == 3
+
+
+def test_a_leg_run_into_a_directory_held_by_another_run_is_refused_naming_its_pid(tmp_path):
+    import os
+
+    from kneetune.hardware.run import RunOptions, run_virtual_leg
+    from kneetune.runlock import run_dir_lock
+
+    with run_dir_lock(tmp_path, "leg run"):
+        with pytest.raises(ValueError) as exc:
+            run_virtual_leg(_cfg(2), LegSettings(), RunOptions(paced=False, out_dir=tmp_path))
+    assert f"PID {os.getpid()}" in str(exc.value) and "\n" not in str(exc.value)
+    assert not (tmp_path / "cycles").exists() and not (tmp_path / "leg_run.json").exists()

@@ -184,9 +184,11 @@ def _run(cfg: ExperimentConfig, settings: LegSettings, opts: RunOptions, attempt
             session.stop()
             line = _stop_line(status, session.rate_hz, code, signal_wall)
             if logger is not None and events is not None:
+                _finish_logs(session, logger, events, "signal")
                 events.write({"event": "signal", "tick": int(status.a[S_STOP_TICK]), "signal": code - 128,
                               "detail": line})
-                _finish_logs(session, logger, events, "signal")
+                events.write({"event": "stopped", "tick": int(status.a[S_STOP_TICK]), "exit_code": code,
+                              "reason": _signal_name(code), "falls": _falls(session)})
             session.close()
         raise Interrupted(line, code) from None
     wall = time.monotonic() - wall0
@@ -276,7 +278,9 @@ def _stop_line(status: Status, rate_hz: float, code: int, signal_wall: float) ->
         return sigint_line(status, rate_hz)
     stopped = float(status.a[S_STOPPED_WALL])
     if stopped:
-        ms = max(0.0, (stopped - signal_wall) * 1e3)
+        seen = float(status.a[S_SIGINT_WALL])  # the control process got the signal itself (its process group)
+        first = min(signal_wall, seen) if seen else signal_wall
+        ms = max(0.0, (stopped - first) * 1e3)
         return (f"kneetune: leg: {_signal_name(code)}: safe impedance commanded and actuator stopped "
                 f"{ms:.1f} ms after the signal; the leg run is not resumable mid-walk: rerun the same command "
                 "to walk the trial again")
