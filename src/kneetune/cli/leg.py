@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sys
 from pathlib import Path
@@ -78,12 +79,13 @@ def leg_run(
     with user_errors():
         fault = FaultSpec.parse(inject) if inject else None
     output_dir(out, "--out")
-    _sdk()
-    if config is not None:
+    if config is not None:  # the leg.toml (limits within the actuator's ceilings) before anything else
         with user_errors():
             from kneetune.hardware.config import load_leg_config
 
             load_leg_config(config)
+    _sdk()
+    if config is not None:
         fail("tuning on a real leg is not enabled in this version: run `kneetune leg check --config` and the "
              "checklist in docs/hardware.md; the control path is exercised on the virtual leg")
     with user_errors():
@@ -96,9 +98,12 @@ def leg_run(
             result = run_virtual_leg(cfg, settings, RunOptions(paced=not fast, fault=fault, out_dir=out, trial=trial))
         except Interrupted as exc:
             print(exc.line, file=sys.stderr)
-            raise typer.Exit(EXIT_SIGINT) from None
+            raise typer.Exit(exc.code) from None
+    code = int(result["exit_code"])
     if json_out:
         print_json(result)
+        if code:
+            raise typer.Exit(code)
         return
     rate = result["rate_hz_mean"]
     print(f"virtual leg, {result['subject']}, {result['tuner']}: "
@@ -108,6 +113,12 @@ def leg_run(
              if rate else "")
           + "".join(f"; {t['source']}: {t['reason']} at {t['t_s']:.2f} s, safe within {t['safe_within_ticks']} ticks"
                     for t in result["watchdog_trips"]))
+    if code:
+        from kneetune.hardware.run import EXIT_CODES
+
+        print(f"kneetune: leg: exit {code}: {EXIT_CODES[code]}"
+              + (f"; incidents in {result['events']}" if result["events"] else ""), file=sys.stderr)
+        raise typer.Exit(code)
 
 
 def leg_check(
@@ -120,27 +131,37 @@ def leg_check(
     """Read every sensor and report units and signs before anything moves (nothing is commanded)."""
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")
+    leg_cfg = None
+    if config is not None:  # the leg.toml and its device files before the SDK is touched
+        with user_errors():
+            from kneetune.hardware.config import load_leg_config
+            from kneetune.hardware.ports import check_ports
+
+            leg_cfg = load_leg_config(config)
+            check_ports(leg_cfg)
     _sdk()
     with user_errors():
-        if virtual:
+        if leg_cfg is None:
             from kneetune.hardware.check import check_virtual
 
             readings = check_virtual(subject, samples)
         else:
-            assert config is not None
             from kneetune.hardware.check import check_leg
-            from kneetune.hardware.config import load_leg_config, real_devices
+            from kneetune.hardware.config import real_devices
             from kneetune.hardware.io import SdkLegIO
+            from kneetune.hardware.ports import sdk_output_captured
 
-            cfg = load_leg_config(config)
-            act, enc, cell = real_devices(cfg)
-            io = SdkLegIO(act, enc, cell)
-            for dev in (act, enc, cell):
-                dev.start()
+            with sdk_output_captured(leg_cfg.actuator_port):
+                act, enc, cell = real_devices(leg_cfg)
+                io = SdkLegIO(act, enc, cell)
+                for dev in (act, enc, cell):
+                    dev.start()
             try:
-                readings = check_leg(io, samples=samples, body_weight_n=9.80665 * cfg.body_mass_kg)
+                with sdk_output_captured(leg_cfg.actuator_port):
+                    readings = check_leg(io, samples=samples, body_weight_n=9.80665 * leg_cfg.body_mass_kg)
             finally:
-                io.stop()
+                with contextlib.suppress(Exception), sdk_output_captured(leg_cfg.actuator_port):
+                    io.stop()
     ok = all(r.ok for r in readings)
     if json_out:
         print_json({"ok": ok, "virtual": virtual, "readings": [r.to_dict() for r in readings]})
@@ -162,10 +183,12 @@ def bench_leg(
     tuners: Annotated[str, typer.Option(help="comma-separated registered tuners for the tuning comparison "
                                              "(default: fpi, and newton where registered)", show_default=False)]
     = "",
+    faults_only: Annotated[bool, typer.Option("--faults-only", help="only the fault reactions in control ticks "
+                                                                    "(section 'leg-faults')")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Loop rate and p99 with a tuner process, fault reactions, tuners on the virtual leg vs direct (BENCHMARKS.md
-    'leg')."""
+    'leg' and 'leg-faults')."""
     from kneetune.hardware.trial import leg_tuners
 
     names = tuple(t for t in tuners.split(",") if t) if tuners else tuple(t for t in ("fpi", "newton")
@@ -175,6 +198,17 @@ def bench_leg(
         fail(f"--tuners {tuners!r}: {bad[0]!r} is not one of {', '.join(leg_tuners())}")
     output_file(out, "--out", readable=True)
     _sdk()
+    if faults_only:
+        from kneetune.hardware.fault_bench import run_fault_benchmark
+
+        with user_errors():
+            faults = run_fault_benchmark(out, subject=subject, command=f"kneetune bench leg --faults-only --subject "
+                                                                         f"{subject}")
+        if json_out:
+            print_json(faults)
+        else:
+            print(f"wrote {out}")
+        return
     from kneetune.hardware.bench import run_leg_benchmark
 
     command = (f"kneetune bench leg --subject {subject} --seconds {seconds:g} --trials {trials} "
@@ -189,3 +223,4 @@ def bench_leg(
         print(f"{'tuner running' if r['with_tuner'] else 'tuner idle':14s} {r['rate_hz_mean']:.2f} Hz, "
               f"p99 {r['period_p99_ms']:.2f} ms, max {r['period_max_ms']:.2f} ms, late ticks {r['late_ticks']}")
     print(f"wrote {out}")
+
