@@ -234,7 +234,7 @@ def engine_tuning_section(summaries: list[dict[str, Any]], command: str) -> str:
     from kneetune.experiment.stats import mean_interval, wilson_interval
 
     lines = [
-        "## Tuning on both engines (the cross-engine check of issue 7)",
+        "## Tuning on both engines (the cross-engine check)",
         "",
         section_preamble(command),
         "The same tuner, protocol, run seed and trial streams on each engine, noise-free; each engine "

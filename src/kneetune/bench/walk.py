@@ -245,7 +245,7 @@ def bench_walk(
     return rows
 
 
-#: the targets of issue 11 (one core, per preset)
+#: the walking-speed targets (one core, per preset)
 TARGET_CONTINUOUS = 250.0
 TARGET_EPISODIC = 200.0
 TARGET_OPENSIM_RATIO = 25.0
@@ -329,7 +329,7 @@ def markdown(rows: list[WalkBenchRow], command: str, load_before: str, load_afte
             lines.append(f"| {name} | {o.continuous_cycles_per_s:.1f} ({o.continuous_cpu_cycles_per_s:.1f}) "
                          f"| {o.episodic_cycles_per_s:.1f} ({o.episodic_cpu_per_s:.1f}) | {ratio} | {o.cycles} |")
     if mj:
-        lines += ["", "Targets of issue 11 (one core, CPU-time figures):", ""]
+        lines += ["", "Targets of the walking simulation (one core, CPU-time figures):", ""]
         for r in mj:
             os_row = osim.get(r.subject)
             parts = [

@@ -131,7 +131,7 @@ def tuning_comparison(subject: str, trials: int, *, max_cycles: int = 500, seed:
 
 def leg_section(timing_rows: list[dict[str, Any]], faults: list[dict[str, Any]], tuning: list[dict[str, Any]],
                 command: str) -> str:
-    lines = ["## Hardware path: the virtual leg (issue 13 targets)", "", section_preamble(command)]
+    lines = ["## Hardware path: the virtual leg (targets of the hardware path)", "", section_preamble(command)]
     lines += ["Paced control process at 300 Hz (deadline loop, sleeps to each absolute deadline), the virtual "
               "leg behind the SDK's ActuatorBase/EncoderBase/LoadcellBase; the tuner (FPI) in a separate "
               "process, the watchdog in a third. Baseline: the same loop with the tuner process idle, same run.",

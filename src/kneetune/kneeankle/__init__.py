@@ -1,8 +1,7 @@
 """Knee-ankle prosthesis: repetitive motion generation and repetitive learning control.
 
 Implements Li et al., "Neural-dynamics optimization and repetitive learning
-control for robotic leg prostheses" (shared/papers/neural-dynamics-repetitive-
-learning.md): the 2-DOF model (:mod:`.model`), desired foot speed sources
+control for robotic leg prostheses" (docs/kneeankle.md): the 2-DOF model (:mod:`.model`), desired foot speed sources
 (:mod:`.speed`), the per-step QP (:mod:`.qp`), the VPCDNN (:mod:`.vpcdnn`,
 compiled by numba through :mod:`.jit` where available) and library solvers
 (:mod:`.solvers`), motion generation over a gait (:mod:`.generate`), the

@@ -13,7 +13,7 @@ with a 95 % Student-t interval, beside the paper's figures; the figures are
 Fig. 4 (one trial per row: profiles and tracking errors with tolerance bands
 and switches) and Fig. 5 (RMS errors before and after, per row).
 
-``dhdp-table3`` walks continuously (issue 10); ``dhdp-table3-episodic``
+``dhdp-table3`` walks continuously (as the dHDP paper's walker does); ``dhdp-table3-episodic``
 restarts every update from the nominal heel strike (the paper's per-cycle
 simulations), the comparison of docs/tracking.md.
 """

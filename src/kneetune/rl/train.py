@@ -1,7 +1,7 @@
 """Deep RL on the tuning protocol: Stable-Baselines3 (SAC or PPO) through ``kneetune/ImpedanceTuning-v0``.
 
 What a user who reaches for a general-purpose deep-RL library would do
-(issue 9): train a policy on many simulated tuning trials, then tune new
+(a deep-RL baseline): train a policy on many simulated tuning trials, then tune new
 trials with it.
 
 * **Training** (:func:`train`, ``kneetune rl train``): the Gymnasium

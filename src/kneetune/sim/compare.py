@@ -12,7 +12,7 @@ from kneetune.phases import PHASE_NAMES
 from kneetune.sim.registry import make_simulator
 from kneetune.subjects.model import Subject
 
-#: agreement tolerances of the conformance test (issue 2): chosen from the
+#: agreement tolerances of the cross-engine conformance test: chosen from the
 #: measured differences (docs/simulation.md), never wider than 5 deg / 15 %.
 PEAK_TOLERANCE_DEG = 5.0
 DURATION_TOLERANCE_FRAC = 0.15

@@ -3,9 +3,9 @@
 How the nominal impedances were found.  The papers' own 1-kg values do not
 produce a clean cycle on a walker that must carry its own weight (stance
 stiffness too weak; the FSM skips phases in double support), and the
-operating point recorded in ``shared/reference/simulation-notes.md`` (found on
-a MuJoCo prototype) gave a clean cycle on our ``tutorial`` walker but made our
-``adult`` buckle: the two models differ in details the notes do not record.
+operating point found on a MuJoCo prototype walker (docs/simulation.md,
+"Nominal impedance: how it was found") gave a clean cycle on our
+``tutorial`` walker but made our ``adult`` buckle: the two models differ in details the notes do not record.
 So each preset's nominal impedance was searched on this package's own MuJoCo
 walker with :mod:`kneetune.sim.operating_point` (``kneetune subject
 search --subject NAME --seed 0``; an evolution strategy of 30-40 generations
@@ -45,7 +45,7 @@ ADULT_HEIGHT_RANGE_M = (1.55, 1.95)
 #: over which changing that one parameter still gives a clean cycle
 #: (``kneetune subject ranges``, docs/simulation.md), rounded inwards.
 #: Derived with the lead-in episode start; re-checked with the heel-strike
-#: start (the default since issue 7), which moved the tutorial's SWF B floor
+#: start (the default episode start), which moved the tutorial's SWF B floor
 #: from x0.3 to x0.4: from the heel strike, x0.3 and x0.35 swing the knee to
 #: 78.5 and 75.6 deg (above the clean 75 deg; OpenSim: 80.7 and 77.5 with
 #: either start), where the lead-in's measured cycle had drifted to another gait.

@@ -5,7 +5,7 @@ For each phase m and gait cycle k (FPI eqs. (3)-(5)):
 * raw errors: peak error ``dP = P - P'`` [rad] and duration error
   ``dD = (D - D') / T`` [fraction], where ``T`` is, by default, the target
   **gait cycle** duration (the authors' programs: absolute duration errors of
-  0.02 s and 0.2 s on a ~1 s cycle, see ``shared/reference/authors-protocol-facts.md``),
+  0.02 s and 0.2 s on a ~1 s cycle, see docs/protocol-facts.md),
   or each phase's own target duration ``D'`` (``duration_reference = "phase"``,
   kneetune's first reading, kept as an option);
 * **scaled state** ``x = (dP / P_safety_m, dD / D_safety)``: the safety box

@@ -1,6 +1,6 @@
 """The trial protocol's settings, events and record (the trial loop is :func:`kneetune.experiment.trial.run_trial`).
 
-By default the protocol is the authors' reading (``shared/reference/authors-protocol-facts.md``):
+By default the protocol is the authors' reading (docs/protocol-facts.md):
 
 * duration errors are fractions of the target gait cycle (:mod:`kneetune.task.problem`);
 * success is counted per phase, 8 of the last 10 updates inside the tolerance

@@ -122,7 +122,7 @@ class TrackingConfig:
     policies: int = 10
     """Test stage: trained policies used (the paper: 10 of the successful training trials)."""
     walk: str = "continuous"
-    """``continuous``: the walker keeps walking across updates (issue 10); ``episodic``: every
+    """``continuous``: the walker keeps walking across updates (the dHDP paper's tracking); ``episodic``: every
     update restarts from the nominal heel strike (the paper's per-cycle OpenSim simulations
     from set initial conditions; docs/tracking.md compares the two)."""
 

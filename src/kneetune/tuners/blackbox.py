@@ -2,7 +2,7 @@
 
 What users would pick instead of a learning controller (human-in-the-loop
 optimisation: CMA-ES, Zhang et al., Science 2017; Bayesian optimisation, Ding
-et al., Science Robotics 2018; ``shared/reference/baseline-tuners-facts.md``)
+et al., Science Robotics 2018; docs/protocol-facts.md)
 run here on the same environment as every other tuner:
 
 * **Search space.**  ``y`` (12,): the impedance's offset from the trial's

@@ -2,7 +2,7 @@
 
 Liu, Wei, Yan, "Generalized policy iteration adaptive dynamic programming for
 discrete-time nonlinear systems", IEEE Trans. SMC: Systems 2015 (FPI paper ref.
-[69]); facts in ``shared/reference/baseline-tuners-facts.md``.
+[69]); facts in docs/protocol-facts.md.
 
 Iteration i, on the states ``x_k`` of the last ``N`` transitions (the original's
 ``p`` sample states; the FPI paper: N up to 40 gait cycles):

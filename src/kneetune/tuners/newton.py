@@ -6,7 +6,7 @@ starts at heel strike, each phase starts where the last one ended) and the
 hip clock fixes the cycle time, so a phase's features move as much with the
 earlier phases' parameters as with its own (docs/tuning.md).  This tuner
 keeps one model of the whole response and takes constrained Gauss-Newton
-steps on it (kneetune's own design, issue 9; no paper equation numbers).
+steps on it (kneetune's own design; no paper equation numbers).
 
 **Units.**  States in tolerance units ``z = x / tol`` (8,): a phase is inside
 when ``|z_i| <= 1`` for both its components; actions ``u`` (12,) in the

@@ -2,7 +2,7 @@
 
 Hafner and Riedmiller, "Reinforcement learning in feedback control", Machine
 Learning 84, 2011 (FPI paper ref. [70]); facts in
-``shared/reference/baseline-tuners-facts.md``.  The batch counterpart of dHDP.
+docs/protocol-facts.md.  The batch counterpart of dHDP.
 
 Pattern set D: the phase's last ``pattern_size`` transitions (s, a, c, s')
 (the FPI paper: #D at most 40 gait cycles).  Every ``update_every`` gait cycles,
