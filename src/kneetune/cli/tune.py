@@ -100,6 +100,29 @@ def _address(address: str | None, executor: str) -> None:
         raise ValueError("--address applies to --executor ray only")
 
 
+def _tuner_options(cfg: ExperimentConfig, given: dict[str, Any]) -> ExperimentConfig:
+    """``cfg`` with the options a tuner's spec declares (``TunerSpec.cli_options``) applied to its
+    config; ValueError if an option given is another tuner's."""
+    from kneetune.experiment.config import with_overrides
+    from kneetune.tuners import registry
+
+    given = {flag: value for flag, value in given.items() if value is not None}
+    if not given:
+        return cfg
+    spec = registry.get(cfg.tuner)
+    own = {o.flag: o for o in spec.cli_options}
+    for flag in given:
+        if flag not in own:
+            owner = next(registry.get(n) for n in registry.names()
+                         if any(o.flag == flag for o in registry.get(n).cli_options))
+            flags = [o.flag for o in owner.cli_options]
+            listed = ", ".join(flags[:-1]) + f" and {flags[-1]}" if len(flags) > 1 else flags[0]
+            raise ValueError(f"{listed} apply to --tuner {owner.name} only")
+    changed: ExperimentConfig = with_overrides(cfg, **{f"{cfg.tuner}__{own[f].field}": own[f].value(v)
+                                                       for f, v in given.items()})
+    return changed
+
+
 @contextmanager
 def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
     """Ctrl-C during a run: one line saying what was kept and how to resume (exit 130)."""
@@ -235,15 +258,7 @@ def tune(
             target_file=str(target) if target else None,
             protocol__max_cycles=max_cycles,
         )
-        if fpi_mode or per or supplemental:
-            if cfg.tuner != "fpi":
-                raise ValueError("--fpi-mode, --per and --supplemental apply to --tuner fpi only")
-            cfg = with_overrides(
-                cfg,
-                fpi__mode=fpi_mode,
-                fpi__prioritized=True if per else None,
-                fpi__supplemental_file=str(supplemental) if supplemental else None,
-            )
+        cfg = _tuner_options(cfg, {"--fpi-mode": fpi_mode, "--per": per or None, "--supplemental": supplemental})
         for option, field_name, value in (("--policy", "policy_file", policy), ("--prior", "prior_file", prior)):
             if value is not None:
                 if not hasattr(cfg.settings(), field_name):

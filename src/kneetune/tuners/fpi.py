@@ -99,7 +99,7 @@ from kneetune.phases import PHASE_NAMES
 from kneetune.tuners.base import PerPhaseTuner, Tuner
 from kneetune.tuners.basis import LinearStateFeatures, QBasis, make_q_basis, min_over_box
 from kneetune.tuners.policy import POLICY_ARTEFACT, load_policy, policy_document
-from kneetune.tuners.registry import BuildContext, TunerSpec
+from kneetune.tuners.registry import BuildContext, CliOption, TunerSpec
 from kneetune.validate import check_flag, check_integer, check_number
 
 if TYPE_CHECKING:
@@ -741,4 +741,6 @@ SPEC = TunerSpec(
            ("fpi-incremental", lambda c: dataclasses.replace(c, mode="incremental")),
            ("fpi-incremental-per", lambda c: dataclasses.replace(c, mode="incremental", prioritized=True))),
     tables=("fpi-table3",),
+    cli_options=(CliOption("--fpi-mode", "mode"), CliOption("--per", "prioritized", bool),
+                 CliOption("--supplemental", "supplemental_file")),
 )

@@ -107,6 +107,18 @@ class TableRow:
 
 
 @dataclass(frozen=True)
+class CliOption:
+    """A ``kneetune tune`` option that sets a field of the tuner's config."""
+
+    flag: str
+    """The option (``--fpi-mode``)."""
+    field: str
+    """The config field it sets (``mode``)."""
+    value: Callable[[Any], Any] = str
+    """The field's value from the option's (a path becomes its text by default)."""
+
+
+@dataclass(frozen=True)
 class TunerSpec(Generic[C]):
     """A registered tuner."""
 
@@ -129,6 +141,8 @@ class TunerSpec(Generic[C]):
     """Stage-cost action weights of the tuner's paper."""
     reference: bool = False
     """A reference (uses privileged knowledge), not a tuner."""
+    cli_options: tuple[CliOption, ...] = ()
+    """Options of ``kneetune tune`` that set fields of this tuner's config (FPI: ``--fpi-mode``)."""
     bench: tuple[tuple[str, Callable[[C], C]], ...] = ()
     """The variants ``kneetune bench tuners`` times: (label, config from the default config)."""
     tables: tuple[str, ...] = ()
