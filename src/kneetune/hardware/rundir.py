@@ -28,11 +28,6 @@ class RunDirTaken(ValueError):
     """The directory holds another run's logs (one line)."""
 
 
-def _describe(identity: dict[str, Any]) -> str:
-    keys = ("tuner", "subject", "seed", "trial", "max_cycles", "fsm", "paced", "fault")
-    return ", ".join(f"{k} {identity.get(k)!r}" for k in keys if k in identity)
-
-
 def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
     keys = sorted(set(old) | set(new))
     diff = [f"{k} {old.get(k)!r} (this run: {new.get(k)!r})" for k in keys if old.get(k) != new.get(k)]
@@ -69,6 +64,3 @@ def prepare_leg_dir(directory: str | Path, identity: dict[str, Any]) -> int:
     write_text_atomic(ident_path, json.dumps({"identity": identity, "attempts": attempt}, indent=2) + "\n")
     return attempt
 
-
-def describe(identity: dict[str, Any]) -> str:
-    return _describe(identity)

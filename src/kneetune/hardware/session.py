@@ -4,9 +4,11 @@
   devices (the virtual plant behind the SDK's interfaces, or a real OSL), the
   FSM, limiter and supervisor, and runs the deadline loop
   (:func:`~kneetune.hardware.control.run_loop`).  It writes only to the
-  shared blocks; it never runs the tuner or a logger.  On SIGINT it commands
-  the safe impedance and stops the actuator at the next tick (within one
-  period) and exits 130;
+  shared blocks; it never runs the tuner or a logger.  On SIGINT or SIGTERM
+  it commands the safe impedance and stops the actuator at the next tick
+  (within one period) and exits 130 or 143; when the command that started
+  it is gone (:mod:`kneetune.hardware.lifeline`, checked before every tick)
+  it does the same in that tick;
 * **watchdog process**: :mod:`kneetune.hardware.watchdog`;
 * **this process** (the tuner process): the trial protocol on a
   :class:`~kneetune.hardware.walker.LegWalker` over the shared ring and
