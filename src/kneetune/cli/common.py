@@ -51,11 +51,14 @@ def user_errors() -> Iterator[None]:
     """Turn ValueError / FileNotFoundError from the library into :func:`fail`.
 
     This covers :class:`~kneetune.report.atomic.OutputPathError` and
-    :class:`~kneetune.extras.MissingExtraError` (both ValueErrors).
+    :class:`~kneetune.extras.MissingExtraError` (both ValueErrors), and an output
+    directory or file held by another run (:class:`~kneetune.runlock.RunDirLocked`).
     """
+    from kneetune.runlock import RunDirLocked
+
     try:
         yield
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, FileNotFoundError, KeyError, RunDirLocked) as exc:
         fail(str(exc) if not isinstance(exc, KeyError) else f"unknown key {exc}")
 
 

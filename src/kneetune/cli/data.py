@@ -54,6 +54,7 @@ def collect(
 ) -> None:
     """Walk N impedance updates of a behaviour policy in simulation and write the samples (x, u, g, x')."""
     from kneetune.cli.tune import simulator_factory
+    from kneetune.runguard import output_file_lock
     from kneetune.tuners import registry
     from kneetune.tuners.pice import pice_experiment
     from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
@@ -73,8 +74,9 @@ def collect(
             if not json_out and (n % 25 == 0 or n == updates):
                 print(f"\r{n}/{updates} updates", end="", file=sys.stderr, flush=True)
 
-        result = collect_samples(cfg, factory, behavior, updates, random_sd=random_sd, progress=progress)
-        write_dataset(out, result.table)
+        with output_file_lock(out):
+            result = collect_samples(cfg, factory, behavior, updates, random_sd=random_sd, progress=progress)
+            write_dataset(out, result.table)
         if not json_out:
             print(file=sys.stderr)
     summary = {"out": str(out), "rows": result.table.num_rows, "samples": result.samples, "trials": result.trials,

@@ -2,7 +2,7 @@
 
 The application's group class (:class:`~kneetune.cli.usage.OneLineErrorsGroup`)
 makes every usage error of every command one line on stderr with exit code
-2, and Ctrl-C one line with exit code 130.
+2, Ctrl-C one line with exit code 130, and SIGTERM one line with exit code 143.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from typing import Annotated
 
 import typer
 
-from kneetune.cli.usage import EXIT_INTERRUPTED, OneLineErrorsGroup
+from kneetune.cli.usage import EXIT_STOPPED, OneLineErrorsGroup
+from kneetune.interrupts import handle_sigterm_like_sigint
 
 app = typer.Typer(
     name="kneetune",
@@ -62,19 +63,23 @@ _register()
 def main() -> None:
     """The process entry point.
 
-    After Ctrl-C (exit 130, its line already printed) the process ends at once,
+    SIGTERM (``timeout``, a batch scheduler) is handled like Ctrl-C: the same
+    clean-up and one line, exit 143 (:mod:`kneetune.interrupts`).
+
+    After Ctrl-C (exit 130, its line already printed) or SIGTERM (143) the process ends at once,
     without the interpreter's finalization: a Ctrl-C that lands inside an import
     (numba and scipy import lazily during a command's first walk) otherwise lets
     the finalization kill the process with SIGINT, so the shell sees a signal
     instead of 130.  Every file was written atomically before, so nothing is lost.
     """
+    handle_sigterm_like_sigint()
     try:
         app()
     except SystemExit as exc:
-        if exc.code == EXIT_INTERRUPTED:
+        if exc.code in EXIT_STOPPED:
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(EXIT_INTERRUPTED)
+            os._exit(int(exc.code))
         raise
 
 

@@ -40,6 +40,7 @@ def pretrain(
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Train a tuner before any online cycle (PICE's Algorithm 1 on offline data, a prior, ...)."""
+    from kneetune.runguard import output_file_lock
     from kneetune.tuners import registry
     from kneetune.tuners.registry import PretrainRequest
     from kneetune.tuning.config import ExperimentConfig, load_config
@@ -58,7 +59,8 @@ def pretrain(
             out=str(out), data_files=tuple(str(p) for p in data or ()), population=population, seed=seed,
             subject=subject, mass_kg=mass_kg, height_m=height_m, backend=backend, experiment=base,
         )
-        summary = spec.pretrain(base.settings(tuner), request)
+        with output_file_lock(out):
+            summary = spec.pretrain(base.settings(tuner), request)
     if json_out:
         print_json(summary)
         return

@@ -109,6 +109,7 @@ def track(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """Track the intact knee (dHDP paper): N trials of a tuner in a scenario, continuous walking."""
+    from kneetune.runguard import hold, refuse_if_held
     from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
     from kneetune.tuning.track_plot import plot_tracking_trial
     from kneetune.tuning.track_run import run_tracking
@@ -143,7 +144,9 @@ def track(
                       f"steps {f'{st:.1f}' if st is not None else '-':>6} cycles {s['cycles_run']:4d} "
                       f"resets {s['resets']:3d} falls {s['walker_falls']}", file=sys.stderr)
 
-        summary = run_tracking(cfg, tc, out_dir, factory, policies_dir=policies, on_trial=on_trial)
+        refuse_if_held(out_dir)
+        with hold(out_dir):
+            summary = run_tracking(cfg, tc, out_dir, factory, policies_dir=policies, on_trial=on_trial)
         if plot is not None:
             if plot_trial >= summary["trials"]:
                 raise ValueError(f"--plot-trial {plot_trial} must be in [0, {summary['trials'] - 1}]")

@@ -102,7 +102,8 @@ def _address(address: str | None, executor: str) -> None:
 
 @contextmanager
 def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
-    """Ctrl-C during a run: one line saying what was kept and how to resume (exit 130)."""
+    """Ctrl-C or SIGTERM during a run: one line saying what was kept and how to resume (exit 130, 143)."""
+    from kneetune.interrupts import stop_cause
     from kneetune.tuning.experiment import RunInterrupted
 
     try:
@@ -110,7 +111,7 @@ def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
     except RunInterrupted as exc:
         left = exc.total - exc.finished
         raise Interrupted(
-            f"stopped by Ctrl-C; kept {exc.finished} finished trial{'s' if exc.finished != 1 else ''} of "
+            f"stopped by {stop_cause()}; kept {exc.finished} finished trial{'s' if exc.finished != 1 else ''} of "
             f"{exc.total} in {str(out_dir)!r} (complete files; {left} stopped or not started); to resume, "
             f"rerun the same command with {option} {out_dir}"
         ) from None
@@ -319,6 +320,7 @@ def reproduce(
 ) -> None:
     """One paper table: every row with 95 % intervals and the paper's figures; Markdown, JSON and PNG."""
     from kneetune.cli.progress import counting_bar, show_progress
+    from kneetune.runguard import hold, refuse_if_held
     from kneetune.tuning.config import load_config, with_overrides
     from kneetune.tuning.reproduce import check_table, run_table
 
@@ -333,13 +335,14 @@ def reproduce(
     out_dir = out or Path("runs") / "reproduce" / f"{table}-{base.subject}-{backend}-s{seed}"
     row_tuners = None if tuners is None else tuple(t.strip() for t in tuners.split(",") if t.strip())
     with user_errors():
+        refuse_if_held(out_dir)
         check_table(table, base, out_dir, "--out", tuners=row_tuners)
 
     def on_trial(tag: str, s: dict[str, Any]) -> None:
         if not json_out:
             print(_trial_line(f"{tag} ", s), file=sys.stderr)
 
-    with user_errors(), _resumable(out_dir), counting_bar(
+    with user_errors(), hold(out_dir), _resumable(out_dir), counting_bar(
         table, enabled=show_progress(json_out), unit="trials"
     ) as report:
         doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report, tuners=row_tuners)
@@ -369,6 +372,7 @@ def demo(
 
     from kneetune.cli.progress import progress_bar, show_progress
     from kneetune.phases import PHASE_NAMES
+    from kneetune.runguard import hold
     from kneetune.tuning.experiment import (
         build_problem,
         build_simulator,
@@ -389,7 +393,9 @@ def demo(
     output_dir(out, "--out", files=(png.name, conv.name))
     with user_errors():
         check_experiment(cfg, run_dir, "--out")
-    with user_errors(), progress_bar("FPI tuning", max_cycles, unit="cycles", enabled=show_progress(False)) as update:
+    with user_errors(), hold(run_dir), progress_bar("FPI tuning", max_cycles, unit="cycles",
+                                                    enabled=show_progress(False)) as update:
+        check_experiment(cfg, run_dir, "--out")  # again, under the lock
         sim = build_simulator(cfg, factory)
         problem = build_problem(cfg, sim)
         prepare_output(cfg, run_dir, problem)
@@ -482,6 +488,7 @@ def bench_tuning(
 ) -> None:
     """FPI Table III (every condition, every registered tuner) on tutorial and adult (BENCHMARKS.md 'tuning')."""
     from kneetune.cli.progress import counting_bar, show_progress
+    from kneetune.runguard import hold, refuse_if_held
     from kneetune.tuning.bench import run_tuning_benchmark, tuning_benchmark_plan, write_tuning_section
     from kneetune.tuning.config import load_config, with_overrides
     from kneetune.tuning.reproduce import check_table
@@ -493,6 +500,7 @@ def bench_tuning(
     factory = simulator_factory(backend)
     output_dir(runs_dir, "--runs-dir")
     with user_errors():
+        refuse_if_held(runs_dir)
         for cfg, table_dir in tuning_benchmark_plan(runs_dir, base):
             check_table("fpi-table3", cfg, table_dir, "--runs-dir")
 
@@ -500,7 +508,7 @@ def bench_tuning(
         if not json_out:
             print(_trial_line(f"{tag} ", s), file=sys.stderr)
 
-    with user_errors(), _resumable(runs_dir, "--runs-dir"), counting_bar(
+    with user_errors(), hold(runs_dir), _resumable(runs_dir, "--runs-dir"), counting_bar(
         "fpi-table3", enabled=show_progress(json_out), unit="trials"
     ) as report:
         docs = run_tuning_benchmark(factory, runs_dir, base, on_trial=on_trial, on_progress=report)
@@ -529,6 +537,7 @@ def bench_tuning_engines(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """The same tuning trials on MuJoCo and OpenSim, noise-free (BENCHMARKS.md 'tuning-engines')."""
+    from kneetune.runguard import hold, refuse_if_held
     from kneetune.tuning.bench import engine_tuning_plan, run_engine_tuning_check, write_engine_tuning_section
     from kneetune.tuning.experiment import check_experiment
 
@@ -537,6 +546,7 @@ def bench_tuning_engines(
     output_dir(runs_dir, "--runs-dir")
     engines = ("mujoco", "opensim")
     with user_errors():
+        refuse_if_held(runs_dir)
         base = ExperimentConfig(tuner=tuner, subject=subject, trials=trials, workers=workers, seed=seed)
         for _, (cfg, run_dir) in engine_tuning_plan(runs_dir, base, engines):
             check_experiment(cfg, run_dir, "--runs-dir")
@@ -546,7 +556,7 @@ def bench_tuning_engines(
         if not json_out:
             print(_trial_line(tag, s), file=sys.stderr)
 
-    with user_errors(), _resumable(runs_dir, "--runs-dir"):
+    with user_errors(), hold(runs_dir), _resumable(runs_dir, "--runs-dir"):
         summaries = run_engine_tuning_check(factories, runs_dir, base, on_trial=on_trial)
     command = (f"kneetune bench tuning-engines --tuner {tuner} --subject {subject} --trials {trials} "
                f"--workers {workers} --seed {seed}")

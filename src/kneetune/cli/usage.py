@@ -27,9 +27,17 @@ from typer.core import TyperGroup
 from typer.models import OptionInfo
 
 from kneetune.cli.common import EXIT_USAGE, Interrupted, error_line
+from kneetune.interrupts import EXIT_CTRL_C, EXIT_SIGTERM, interrupted_exit_code, stop_cause
 
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = EXIT_CTRL_C
+#: the exit codes of a stopped command: Ctrl-C (130) and SIGTERM (143)
+EXIT_STOPPED = (EXIT_CTRL_C, EXIT_SIGTERM)
 INTERRUPTED_LINE = "stopped by Ctrl-C; files already written are complete and none is half-written"
+
+
+def interrupted_line() -> str:
+    """The generic line of a stopped command, naming what stopped it (Ctrl-C or SIGTERM)."""
+    return INTERRUPTED_LINE.replace("Ctrl-C", stop_cause(), 1)
 
 
 # -- what an option accepts, from its declaration ------------------------------------------------
@@ -254,7 +262,8 @@ class OneLineErrorsGroup(TyperGroup):
 
     Also reached by ``typer.testing.CliRunner``, which calls :meth:`main`.  Ctrl-C
     prints one line (a command can raise :class:`~kneetune.cli.common.Interrupted`
-    with its own) and exits with 130.  Other exceptions are bugs: they keep
+    with its own) and exits with 130; SIGTERM, which the entry point turns into the
+    same ``KeyboardInterrupt``, names itself and exits with 143.  Other exceptions are bugs: they keep
     their traceback.
     """
 
@@ -283,14 +292,14 @@ class OneLineErrorsGroup(TyperGroup):
         except typer.Exit as exc:
             return exc.exit_code
         except Interrupted as exc:
-            print(error_line(str(exc) or INTERRUPTED_LINE, kind="interrupted"), file=sys.stderr)
-            return EXIT_INTERRUPTED
+            print(error_line(str(exc) or interrupted_line(), kind="interrupted"), file=sys.stderr)
+            return interrupted_exit_code()
         except KeyboardInterrupt:
-            print(error_line(INTERRUPTED_LINE, kind="interrupted"), file=sys.stderr)
-            return EXIT_INTERRUPTED
+            print(error_line(interrupted_line(), kind="interrupted"), file=sys.stderr)
+            return interrupted_exit_code()
         except typer.Abort:
             print(error_line("aborted", kind="interrupted"), file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return interrupted_exit_code()
         except BrokenPipeError:  # `kneetune ... | head`: the reader left; say nothing more
             try:  # Python's final flush of stdout would fail again
                 devnull = os.open(os.devnull, os.O_WRONLY)

@@ -52,6 +52,7 @@ from kneetune.impedance import Impedance
 from kneetune.interfaces import Simulator
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
+from kneetune.runguard import hold, refuse_if_held
 from kneetune.subjects import Subject, make_subject
 from kneetune.tuners import registry
 from kneetune.tuners.registry import BuildContext
@@ -199,6 +200,7 @@ def check_run_dir(cfg: ExperimentConfig, out_dir: str | Path,
     ValueError (naming ``what`` and the file) otherwise; nothing is written.
     """
     out = Path(out_dir)
+    refuse_if_held(out)  # first: another run's half-written files would give a misleading reason
     check_output_dir(out, what, files=RUN_FILES)
     if (out / "trials").exists():
         check_output_dir(out / "trials", what)
@@ -297,14 +299,15 @@ def _watch_driver(parent: int, driver: int) -> None:
 def die_with_driver(driver: int) -> None:
     """Make this worker process end when process ``driver`` ends, and leave Ctrl-C to the driver.
 
-    SIGINT is ignored (a terminal sends it to the whole process group; the
-    driver stops the workers itself); on Linux the kernel kills the worker
+    SIGINT and SIGTERM are ignored (a terminal, or ``timeout``, sends them to the whole
+    process group; the driver stops the workers itself); on Linux the kernel kills the worker
     when its parent dies (``PR_SET_PDEATHSIG``); everywhere, a daemon thread
     exits the worker when it is reparented or the driver no longer exists.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `timeout` signals the whole group too; the driver stops us
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     parent = os.getppid()
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
@@ -324,7 +327,7 @@ def _sigint_blocked() -> Iterator[None]:
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         yield
     finally:
@@ -432,14 +435,18 @@ def run_experiment(
     """Run the trials of ``cfg`` not yet finished in ``out_dir``; return the run summary.
 
     Everything that can be checked is checked before any work
-    (:func:`check_experiment`); nothing is written before.  ``on_trial`` gets each
+    (:func:`check_experiment`); nothing is written before.  The run holds the
+    directory's lock (:mod:`kneetune.runguard`): a second run into it is refused
+    with one line naming this one's PID.  ``on_trial`` gets each
     finished trial's summary, ``on_progress(finished, total)`` is called once
     before the first trial and after each.  Ctrl-C raises :class:`RunInterrupted`
     after stopping the workers; the finished trials are kept.
     """
-    done = check_experiment(cfg, out_dir)
+    check_experiment(cfg, out_dir)  # nothing, not even the lock, is created for a refused run
     try:
-        return _run(cfg, Path(out_dir), factory, done, on_trial, on_progress)
+        with hold(out_dir):  # one run per directory; its files checked again, now that no other run writes
+            done = check_run_dir(cfg, out_dir)
+            return _run(cfg, Path(out_dir), factory, done, on_trial, on_progress)
     except KeyboardInterrupt:
         # counted on disk: Ctrl-C may come between a trial's last file and its bookkeeping
         raise RunInterrupted(out_dir, finished_trials(out_dir, cfg.trials), cfg.trials) from None
