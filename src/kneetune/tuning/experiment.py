@@ -60,6 +60,7 @@ from kneetune.tuning.config import ExperimentConfig, to_dict
 from kneetune.tuning.cost import StageCost
 from kneetune.tuning.env import TuningEnv
 from kneetune.tuning.initial import InitialDraw, initial_table
+from kneetune.tuning.manifest import rerun_damaged
 from kneetune.tuning.noise import noise_preset
 from kneetune.tuning.problem import TuningProblem
 from kneetune.tuning.protocol import ProgressCallback, TrialRecord, run_trial
@@ -446,6 +447,7 @@ def run_experiment(
     try:
         with hold(out_dir):  # one run per directory; its files checked again, now that no other run writes
             done = check_run_dir(cfg, out_dir)
+            rerun_damaged(out_dir, cfg.trials, done, cfg.protocol)
             return _run(cfg, Path(out_dir), factory, done, on_trial, on_progress)
     except KeyboardInterrupt:
         # counted on disk: Ctrl-C may come between a trial's last file and its bookkeeping

@@ -5,7 +5,8 @@ Layout of an experiment directory::
     config.json              resolved config and protocol, git commit, kneetune version
     initial.json             the run's table of initial impedances (one per trial)
     trials/trial_0007.parquet   one row per update of trial 7 (see below)
-    trials/trial_0007.json      the trial's summary (its presence = finished)
+    trials/trial_0007.json      the trial's summary (its presence = finished) and manifest
+                             (size, SHA-256, rows of the trial's other files)
     trials/trial_0007_<artefact>.json  the tuner's artefacts (FPI: ``value``, the
                              final Q-functions, a supplemental value)
     summary.json             the run summary (the ``kneetune tune --json`` object)
@@ -37,7 +38,7 @@ from kneetune.fileio import json_safe, read_json
 from kneetune.phases import PHASE_NAMES
 from kneetune.report.atomic import write_atomic, write_text_atomic
 from kneetune.tuning.protocol import ProtocolConfig, TrialRecord
-from kneetune.tuning.success import criteria_cycles
+from kneetune.tuning.success import criteria_cycles, final_inside, held_at_end
 
 
 def trial_stem(index: int) -> str:
@@ -61,6 +62,7 @@ def trial_summary(
         "rms_duration_error_pct_initial": d0,
         "rms_duration_error_pct_final": d1,
         "phase_converged_cycle": dict(zip(PHASE_NAMES, rec.phase_converged_cycle, strict=True)),
+        **end_state(rec.phase_inside, protocol),
         "criteria_cycles": criteria_cycles(
             rec.phase_inside, rec.cycle, protocol.success_window, protocol.success_required
         ),
@@ -72,6 +74,16 @@ def trial_summary(
         "initial_impedance": rec.initial_impedance.to_dict() if rec.initial_impedance else None,
         "final_impedance": rec.final_impedance.to_dict() if rec.final_impedance else None,
         "tuner_stats": rec.tuner_stats,
+    }
+
+
+def end_state(inside: Any, protocol: ProtocolConfig) -> dict[str, Any]:
+    """``final_inside`` (per phase: inside the tolerance on the last update) and ``held_at_end``
+    (the ``held`` criterion's test on the last updates) of a trial's history of inside flags."""
+    last = final_inside(inside)
+    return {
+        "final_inside": None if last is None else dict(zip(PHASE_NAMES, last, strict=True)),
+        "held_at_end": held_at_end(inside, protocol.success_window, protocol.success_required),
     }
 
 
@@ -89,6 +101,9 @@ PER_TRIAL_KEYS = (
 )
 """The per-trial entries of the run summary; ``tuner_failures`` counts the updates whose action
 had a non-finite component (the environment held those phases' impedance instead)."""
+
+END_KEYS = ("final_inside", "held_at_end")
+"""Per-trial entries of the run summary that trial summaries of older runs may lack."""
 
 
 def record_table(index: int, seed: int, rec: TrialRecord) -> pa.Table:
@@ -150,15 +165,19 @@ def write_trial(
     artefacts: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write the trial's Parquet record, its artefacts, then its JSON summary (last:
-    its presence marks the trial finished)."""
+    its presence marks the trial finished) with the manifest of the others
+    (:mod:`kneetune.tuning.manifest`: size, SHA-256, rows)."""
+    from kneetune.tuning.manifest import trial_manifest
+
     tdir = Path(out_dir) / "trials"
     stem = trial_stem(index)
     table = record_table(index, seed, rec)
     write_atomic(tdir / f"{stem}.parquet", lambda p: pq.write_table(table, p))
     for name, value in (artefacts or {}).items():
         write_text_atomic(tdir / f"{stem}_{name}.json", json.dumps(json_safe(value), indent=1, allow_nan=False))
-    write_text_atomic(tdir / f"{stem}.json", json.dumps(json_safe(summary), indent=1, allow_nan=False))
-    return summary
+    doc = {**summary, "manifest": trial_manifest(out_dir, index)}
+    write_text_atomic(tdir / f"{stem}.json", json.dumps(json_safe(doc), indent=1, allow_nan=False))
+    return doc
 
 
 def trial_finished(out_dir: str | Path, index: int) -> bool:
@@ -205,6 +224,7 @@ def run_summary(
     """The run summary; tuning statistics over the successful trials (sample sd)."""
     ok = [t["tuning_cycles"] for t in trials if t["success"]]
     n = len(trials)
+    ends = [t.get("final_inside") for t in trials]
     mean = float(np.mean(ok)) if ok else None
     std = float(np.std(ok, ddof=1)) if len(ok) >= 2 else (0.0 if ok else None)
     return {
@@ -218,7 +238,12 @@ def run_summary(
         "tuning_cycles_mean": mean,
         "tuning_cycles_std": std,
         "tuner_failures": sum(int(t["tuner_failures"]) for t in trials),
-        "per_trial": [{k: t[k] for k in PER_TRIAL_KEYS} for t in trials],
+        # success that holds: the successes that end with a phase outside, and the `held` test at the end
+        "successes_ending_outside": sum(1 for t, e in zip(trials, ends, strict=True)
+                                        if t["success"] and e is not None and not all(e.values())),
+        "held_rate": (sum(1 for t in trials if t["success"] and t.get("held_at_end")) / n) if n else 0.0,
+        "per_trial": [{**{k: t[k] for k in PER_TRIAL_KEYS},
+                       **{k: t[k] for k in END_KEYS if k in t}} for t in trials],
     }
 
 

@@ -15,8 +15,17 @@ inside the tolerance box) or not.  Three criteria read that history
   the count on the same update.
 * ``joint`` (kneetune's first reading): all four phases inside on the same
   update, ``required`` of the last ``window`` such updates.
+* ``held``: success that holds at the end of the trial: all four phases inside
+  on ``required`` of the last ``window`` updates *and* on the last update, the
+  one the trial ends with.  As a stopping rule it is met on the same update as
+  ``joint`` (whose count can only reach ``required`` on an update with all four
+  inside); what it adds is :func:`held_at_end`, the same test on the last
+  ``window`` updates of any finished trial, whatever criterion stopped it.
+  ``phase`` latches: a phase that converged once and drifted out again still
+  counts, so a ``phase`` success can end with phases outside the tolerance
+  (:func:`final_inside` says which).
 
-:func:`criteria_cycles` evaluates all three on a finished record, so that a
+:func:`criteria_cycles` evaluates all of them on a finished record, so that a
 run with one criterion also reports when the others would have been met.
 """
 
@@ -34,6 +43,16 @@ class SuccessCriterion(StrEnum):
     PHASE = "phase"
     SIMULTANEOUS = "simultaneous"
     JOINT = "joint"
+    HELD = "held"
+
+
+#: what each criterion means, for the CLI's help (every criterion listed)
+CRITERION_HELP = {
+    SuccessCriterion.PHASE: "the authors' rule: each phase 8 of 10 updates inside once (latched)",
+    SuccessCriterion.SIMULTANEOUS: "the four phases' windows met on the same update",
+    SuccessCriterion.JOINT: "all four inside on the same updates, 8 of 10",
+    SuccessCriterion.HELD: "all four inside on 8 of the last 10 updates and on the last, when the trial ends",
+}
 
 
 class SuccessTracker:
@@ -70,6 +89,8 @@ class SuccessTracker:
                 met = all(c is not None for c in self.converged_cycle)
             elif self.criterion is SuccessCriterion.SIMULTANEOUS:
                 met = all(self._ok(d) for d in self._phase)
+            elif self.criterion is SuccessCriterion.HELD:
+                met = self._ok(self._joint) and all(flags)
             else:
                 met = self._ok(self._joint)
             if met:
@@ -93,3 +114,19 @@ def criteria_cycles(
                 break
         out[crit.value] = tr.success_cycle
     return out
+
+
+def final_inside(inside: Sequence[Sequence[bool] | NDArray[np.bool_]]) -> list[bool] | None:
+    """Per phase, whether it is inside the tolerance on the trial's last update (None: no update)."""
+    if len(inside) == 0:
+        return None
+    return [bool(v) for v in inside[-1]]
+
+
+def held_at_end(inside: Sequence[Sequence[bool] | NDArray[np.bool_]], window: int, required: int) -> bool:
+    """The ``held`` test on a finished history: all four phases inside on the last update and
+    on ``required`` of the last ``window`` updates."""
+    if len(inside) < window:
+        return False
+    last = [all(bool(v) for v in flags) for flags in inside[-window:]]
+    return last[-1] and sum(last) >= required
