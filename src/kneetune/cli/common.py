@@ -18,7 +18,8 @@ EXIT_USAGE = 2
 
 #: the subject presets as CLI choices (the same names as ``kneetune.subjects.SUBJECT_NAMES``; a test checks it)
 SubjectName = Literal["tutorial", "adult"]
-SUBJECT_HELP = "Subject preset: tutorial (the papers' 1-kg walker) or adult (Winter's anthropometry)."
+SUBJECT_HELP = ("Subject preset: tutorial (the papers' walker, 5 segments of 1 kg: 5 kg) or adult (Winter's "
+                "anthropometry).")
 MASS_HELP = "Adult body mass in kg (default 70)."
 HEIGHT_HELP = "Adult height in m (default 1.75)."
 #: ``--mass-kg`` and ``--height-m`` of every command that builds a subject (the adult's ranges)

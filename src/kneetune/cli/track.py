@@ -110,7 +110,8 @@ def track(
 ) -> None:
     """Track the intact knee (dHDP paper): N trials of a tuner in a scenario, continuous walking."""
     from kneetune.runguard import hold, refuse_if_held
-    from kneetune.tuning.config import ExperimentConfig, load_config, with_overrides
+    from kneetune.tuning.config import ExperimentConfig, load_config, to_dict, with_overrides
+    from kneetune.tuning.run_names import config_tag
     from kneetune.tuning.track_plot import plot_tracking_trial
     from kneetune.tuning.track_run import run_tracking
     from kneetune.tuning.tracking import TrackingConfig
@@ -135,7 +136,8 @@ def track(
             raise ValueError(f"--policies {str(policies)!r} is not a directory (a training run of kneetune track)")
         factory = continuous_factory(cfg.backend)
         out_dir = out or Path("runs") / "track" / (
-            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-{tc.contact}-s{cfg.seed}")
+            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-{tc.contact}-s{cfg.seed}"
+            f"-{config_tag(cfg, tracking=to_dict(tc))}")
 
         def on_trial(s: dict[str, Any]) -> None:
             if not json_out:

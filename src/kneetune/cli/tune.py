@@ -40,6 +40,7 @@ from kneetune.tuning.protocol import ProtocolConfig
 NoiseName = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10", "human"]  # tuning.noise.NOISE_PRESETS
 ExecutorName = Literal["process", "ray"]  # tuning.config.EXECUTORS
 FPIMode = Literal["batch", "incremental"]  # tuners.fpi.MODES
+CriterionName = Literal["phase", "simultaneous", "joint", "held"]  # tuning.success.SuccessCriterion
 TableName = Literal[  # tuning.reproduce.TABLES
     "fpi-table2", "fpi-table3", "fpi-table4", "dhdp-table3", "dhdp-table3-episodic", "pice-fig4", "pice-table2",
     "pice-fig8"]
@@ -56,6 +57,19 @@ EXECUTOR_HELP = "process: a local process pool; ray: one Ray task per trial (nee
 ADDRESS_HELP = "Ray cluster address (with --executor ray; default: a local Ray started for the run)."
 BACKEND_HELP = "Physics engine."
 BENCH_OUT_HELP = "Benchmarks file to update (its other sections are kept)."
+
+
+def _criterion_help(default: str) -> str:
+    from kneetune.tuning.success import CRITERION_HELP
+
+    return ("Success criterion: " + "; ".join(f"{k.value}: {v}" for k, v in CRITERION_HELP.items())
+            + f" (default: {default}).")
+
+
+Criterion = Annotated[CriterionName | None, typer.Option(
+    help=_criterion_help("the config's, else phase, the authors' rule"), show_default=False)]
+TableCriterion = Annotated[CriterionName | None, typer.Option(
+    help=_criterion_help("the table's own, the papers' rule") + " FPI tables only.", show_default=False)]
 
 
 def _cfg_default(text: str, value: object) -> str:
@@ -202,10 +216,12 @@ def tune(
                      show_default=False),
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object (no progress bar).")] = False,
+    criterion: Criterion = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory; a rerun resumes its finished trials (default: "
-                          "runs/tune/<label>-<subject>-<backend>-<noise>-s<seed>).", show_default=False),
+                          "runs/tune/<label>-<subject>-<backend>-<noise>-s<seed>-<config hash>).",
+                     show_default=False),
     ] = None,
     config: Annotated[
         Path | None, typer.Option(help="Experiment config TOML (the options override it).", show_default=False)
@@ -215,6 +231,7 @@ def tune(
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.tuning.config import load_config, with_overrides
     from kneetune.tuning.experiment import check_experiment, run_experiment
+    from kneetune.tuning.run_names import config_tag
     from kneetune.tuning.trial_plot import plot_trial as draw_trial
 
     _check_tuner(tuner)
@@ -235,6 +252,7 @@ def tune(
             address=address,
             target_file=str(target) if target else None,
             protocol__max_cycles=max_cycles,
+            protocol__success_criterion=criterion,
         )
         if fpi_mode or per or supplemental:
             if cfg.tuner != "fpi":
@@ -257,7 +275,8 @@ def tune(
         if plot is not None and index >= cfg.trials:
             raise ValueError(f"--plot-trial {index} must be in [0, {cfg.trials - 1}] (the run has {cfg.trials})")
     factory = simulator_factory(cfg.backend)
-    out_dir = out or Path("runs") / "tune" / f"{cfg.label()}-{cfg.subject}-{cfg.backend}-{cfg.noise}-s{cfg.seed}"
+    out_dir = out or Path("runs") / "tune" / (
+        f"{cfg.label()}-{cfg.subject}-{cfg.backend}-{cfg.noise}-s{cfg.seed}-{config_tag(cfg)}")
     _png(plot, "--plot")
     with user_errors():
         check_experiment(cfg, out_dir, "--out")
@@ -310,11 +329,13 @@ def reproduce(
     tuners: Annotated[str | None, typer.Option(
         help="Comma-separated tuners: only their rows (FPI tables; default: every registered tuner's rows).",
         show_default=False)] = None,
+    criterion: TableCriterion = None,
     config: Annotated[Path | None, typer.Option(help="Base experiment config TOML.", show_default=False)] = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory, one run directory per row; a rerun resumes (default: "
-                          "runs/reproduce/<table>-<subject>-<backend>-s<seed>).", show_default=False),
+                          "runs/reproduce/<table>-<subject>-<backend>-s<seed>-<config hash>).",
+                     show_default=False),
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object (no progress bar).")] = False,
 ) -> None:
@@ -323,6 +344,7 @@ def reproduce(
     from kneetune.runguard import hold, refuse_if_held
     from kneetune.tuning.config import load_config, with_overrides
     from kneetune.tuning.reproduce import check_table, run_table
+    from kneetune.tuning.run_names import config_tag
 
     with user_errors():
         base = load_config(config) if config else ExperimentConfig()
@@ -332,11 +354,12 @@ def reproduce(
         )
         _address(address, executor)
     factory = simulator_factory(backend)
-    out_dir = out or Path("runs") / "reproduce" / f"{table}-{base.subject}-{backend}-s{seed}"
     row_tuners = None if tuners is None else tuple(t.strip() for t in tuners.split(",") if t.strip())
+    tag = config_tag(base, table=table, tuners=row_tuners, criterion=criterion)
+    out_dir = out or Path("runs") / "reproduce" / f"{table}-{base.subject}-{backend}-s{seed}-{tag}"
     with user_errors():
         refuse_if_held(out_dir)
-        check_table(table, base, out_dir, "--out", tuners=row_tuners)
+        check_table(table, base, out_dir, "--out", tuners=row_tuners, criterion=criterion)
 
     def on_trial(tag: str, s: dict[str, Any]) -> None:
         if not json_out:
@@ -345,7 +368,8 @@ def reproduce(
     with user_errors(), hold(out_dir), _resumable(out_dir), counting_bar(
         table, enabled=show_progress(json_out), unit="trials"
     ) as report:
-        doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report, tuners=row_tuners)
+        doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report, tuners=row_tuners,
+                        criterion=criterion)
     if json_out:
         print_json(doc)
         return

@@ -327,6 +327,11 @@ def _read_table(path: str | Path) -> pa.Table:
 def validate_table(table: pa.Table, where: str) -> DatasetInfo:
     """Check schema, units metadata, finiteness and plausible ranges; DatasetError naming the
     column and row of the first problem."""
+    from kneetune.tuning.manifest import trial_record_description
+
+    record = trial_record_description(table)
+    if record is not None:
+        raise DatasetError(f"{where} is {record}")
     raw_meta = table.schema.metadata or {}
     meta: dict[str, Any] = {}
     for key in REQUIRED_METADATA:

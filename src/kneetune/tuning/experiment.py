@@ -7,8 +7,12 @@
   The initial impedance of trial ``i`` therefore depends only on the run seed
   and ``i`` (and the subject, backend, measurement and initial rule), so
   different tuners and noise conditions start from the same settings trial
-  by trial (paired comparisons).  The table of initial impedances is drawn
-  once, in the driver, and written to ``initial.json``.
+  by trial (paired comparisons).  Each trial draws its own initial impedance
+  when it starts (the first in the driver, before any file is written, so that
+  a target no draw can start near is refused with nothing left behind); the
+  draws are collected in ``initial.json`` as the trials finish.  A run of
+  100 000 trials therefore starts walking at once instead of drawing all
+  its initial impedances first.
 * Trials run serially, in ``workers`` processes (``executor = "process"``)
   or as Ray tasks (``executor = "ray"``, on a local Ray or the cluster at
   ``address``); each worker builds its own simulator, returns the trial's
@@ -39,6 +43,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Generator, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -154,6 +159,18 @@ class TrialOutcome:
     artefacts: dict[str, Any]
     seed: int
     attempts: int
+    initial: InitialDraw | None = None  #: the draw the trial started from (set by :func:`run_drawn`)
+
+
+def run_drawn(cfg: ExperimentConfig, index: int, sim: Simulator, problem: TuningProblem,
+              initial: InitialDraw | None, *, cache: dict[str, Any] | None = None) -> TrialOutcome:
+    """:func:`run_one`, drawing the trial's initial impedance first (from its own stream, so the
+    same as a draw in the driver) when ``initial`` is None: the draws of a large run are made
+    by the workers, trial by trial, instead of all before the first trial."""
+    draw = initial if initial is not None else draw_initial_table(cfg, sim, problem, [index])[index]
+    out = run_one(cfg, index, sim, problem, draw, cache=cache)
+    out.initial = draw
+    return out
 
 
 def run_one(
@@ -220,7 +237,10 @@ def check_run_dir(cfg: ExperimentConfig, out_dir: str | Path,
             )
     read_initial_table(out)
     done: dict[int, dict[str, Any]] = {}
+    names = set(os.listdir(out / "trials")) if (out / "trials").is_dir() else set()
     for i in range(cfg.trials):
+        if f"trial_{i:04d}.json" not in names:  # not finished (a trial's seed costs a SeedSequence)
+            continue
         s = read_trial_summary(out, i, trial_seed(cfg.seed, i))
         if s is not None:
             done[i] = s
@@ -341,20 +361,25 @@ def _worker_init(cfg: ExperimentConfig, factory: SimulatorFactory, driver: int) 
     _WORKER.update(cfg=cfg, sim=sim, problem=build_problem(cfg, sim), cache={})
 
 
-def _worker_run(index: int, initial: InitialDraw) -> TrialOutcome:
-    return run_one(_WORKER["cfg"], index, _WORKER["sim"], _WORKER["problem"], initial, cache=_WORKER["cache"])
+Todo = dict[int, InitialDraw | None]
+"""The trials to run, each with its initial draw or None (drawn by the trial, :func:`run_drawn`)."""
 
 
-def _ray_trial(cfg: ExperimentConfig, factory: SimulatorFactory, index: int, initial: InitialDraw) -> TrialOutcome:
+def _worker_run(index: int, initial: InitialDraw | None) -> TrialOutcome:
+    return run_drawn(_WORKER["cfg"], index, _WORKER["sim"], _WORKER["problem"], initial, cache=_WORKER["cache"])
+
+
+def _ray_trial(cfg: ExperimentConfig, factory: SimulatorFactory, index: int,
+               initial: InitialDraw | None) -> TrialOutcome:
     """One trial as a self-contained Ray task (builds its own simulator)."""
     sim = build_simulator(cfg, factory)
-    return run_one(cfg, index, sim, build_problem(cfg, sim), initial)
+    return run_drawn(cfg, index, sim, build_problem(cfg, sim), initial)
 
 
-def _run_serial(cfg: ExperimentConfig, sim: Simulator, problem: TuningProblem, todo: dict[int, InitialDraw],
+def _run_serial(cfg: ExperimentConfig, sim: Simulator, problem: TuningProblem, todo: Todo,
                 cache: dict[str, Any]) -> Generator[tuple[int, TrialOutcome], None, None]:
     for i, draw in todo.items():
-        yield i, run_one(cfg, i, sim, problem, draw, cache=cache)
+        yield i, run_drawn(cfg, i, sim, problem, draw, cache=cache)
 
 
 def _stop_pool(pool: ProcessPoolExecutor, futures: dict[Future[TrialOutcome], int]) -> None:
@@ -363,6 +388,7 @@ def _stop_pool(pool: ProcessPoolExecutor, futures: dict[Future[TrialOutcome], in
         fut.cancel()
     kill = getattr(pool, "kill_workers", None)  # Python >= 3.14
     processes = [] if callable(kill) else list(getattr(pool, "_processes", {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)  # shutdown() forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     if callable(kill):
         kill()
@@ -372,10 +398,15 @@ def _stop_pool(pool: ProcessPoolExecutor, futures: dict[Future[TrialOutcome], in
     for p in processes:
         with contextlib.suppress(OSError, ValueError, AttributeError, AssertionError):
             p.join(timeout=2.0)
+    if isinstance(manager, threading.Thread):
+        # let the pool's thread finish closing its pipes now: at exit, Python's hook would
+        # otherwise write to a pipe that thread is closing (16 lines of "Exception ignored ...
+        # Bad file descriptor" after the command's one-line error)
+        manager.join(timeout=5.0)
 
 
 def _run_processes(cfg: ExperimentConfig, factory: SimulatorFactory, workers: int,
-                   todo: dict[int, InitialDraw]) -> Generator[tuple[int, TrialOutcome], None, None]:
+                   todo: Todo) -> Generator[tuple[int, TrialOutcome], None, None]:
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(cfg, factory, os.getpid()))
     futures: dict[Future[TrialOutcome], int] = {}
     completed = False
@@ -393,7 +424,7 @@ def _run_processes(cfg: ExperimentConfig, factory: SimulatorFactory, workers: in
 
 
 def _run_ray(cfg: ExperimentConfig, factory: SimulatorFactory, workers: int,
-             todo: dict[int, InitialDraw]) -> Generator[tuple[int, TrialOutcome], None, None]:
+             todo: Todo) -> Generator[tuple[int, TrialOutcome], None, None]:
     from kneetune.extras import import_optional
 
     ray: Any = import_optional("ray", extra="ray", needed_for="--executor ray")
@@ -465,13 +496,14 @@ def _run(cfg: ExperimentConfig, out_dir: Path, factory: SimulatorFactory, done: 
     problem = build_problem(cfg, sim)
     cache: dict[str, Any] = {}
     registry.get(cfg.tuner).build(cfg.settings(), BuildContext(problem, np.random.default_rng(0), sim, cache))
+    todo: Todo = dict.fromkeys(i for i in range(cfg.trials) if i not in done)
+    if todo:  # one draw before any file: a target no draw can start near is refused with nothing written
+        first = next(iter(todo))
+        todo[first] = draw_initial_table(cfg, sim, problem, [first])[first]
     prepare_output(cfg, out_dir, problem)
+    table = InitialTableWriter(out_dir)  # the other draws are made by the trials themselves
     if on_progress:
         on_progress(len(done), cfg.trials)
-    todo_idx = [i for i in range(cfg.trials) if i not in done]
-    todo = draw_initial_table(cfg, sim, problem, todo_idx) if todo_idx else {}
-    if todo:
-        record_initial_table(out_dir, todo)
     workers = min(cfg.workers, len(todo)) if todo else 1
     if cfg.executor == "ray":
         results = _run_ray(cfg, factory, workers, todo)
@@ -481,14 +513,18 @@ def _run(cfg: ExperimentConfig, out_dir: Path, factory: SimulatorFactory, done: 
         results = _run_processes(cfg, factory, min(workers, os.cpu_count() or 1), todo)
     try:
         for i, out in results:
+            table.add(i, out.initial)  # first: an interrupt after the trial's files still records its draw
             write_trial(out_dir, i, out.seed, out.record, out.summary, out.artefacts)
             done[i] = out.summary
             if on_trial:
                 on_trial(out.summary)
             if on_progress:
                 on_progress(len(done), cfg.trials)
+        table.flush()
     finally:
         results.close()  # stops the workers (if Ctrl-C came while the driver was writing a trial)
+        with contextlib.suppress(OSError, ValueError):  # Ctrl-C, or an error that is already reported
+            table.flush()
     trials = [done[i] for i in range(cfg.trials)]
     summary = run_summary(cfg.tuner, sim.subject.name, sim.backend, cfg.noise, trials, cfg.protocol)
     summary["label"] = cfg.label()
@@ -526,6 +562,31 @@ def record_initial_table(out_dir: str | Path, draws: dict[int, InitialDraw]) -> 
     table.update({str(i): d.to_dict() for i, d in draws.items()})
     text = json.dumps(dict(sorted(table.items(), key=lambda kv: int(kv[0]))), indent=1, allow_nan=False)
     write_text_atomic(path, text)
+
+
+class InitialTableWriter:
+    """Adds the trials' draws to ``initial.json`` as the trials finish: at once for the first,
+    then at most every ``interval_s`` (the file is rewritten whole) and at :meth:`flush`."""
+
+    def __init__(self, out_dir: str | Path, interval_s: float = 10.0) -> None:
+        self.out_dir = Path(out_dir)
+        self.interval_s = interval_s
+        self._pending: dict[int, InitialDraw] = {}
+        self._last = -math.inf
+        if not (self.out_dir / "initial.json").exists():
+            record_initial_table(self.out_dir, {})
+
+    def add(self, index: int, draw: InitialDraw | None) -> None:
+        if draw is not None:
+            self._pending[index] = draw
+        if time.monotonic() - self._last >= self.interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._pending:
+            record_initial_table(self.out_dir, self._pending)
+            self._pending = {}
+        self._last = time.monotonic()
 
 
 def initial_impedance(out_dir: str | Path, index: int) -> Impedance | None:

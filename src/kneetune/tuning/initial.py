@@ -130,9 +130,38 @@ def draw_initial(
         feats = res.cycles[0].prosthetic
         if acceptable(problem, cfg, feats):
             return InitialDraw(cand, attempt, feats)
-    raise ValueError(
-        f"no feasible initial impedance in {cfg.max_attempts} draws (rule {cfg.rule}, spread {cfg.spread}); "
-        "lower the initial spread"
+    raise ValueError(_no_draw_reason(sim, problem, cfg, Impedance.from_array(centre)))
+
+
+def _no_draw_reason(sim: Simulator, problem: TuningProblem, cfg: InitialConfig, centre: Impedance) -> str:
+    """Why no draw was feasible: the target itself out of reach of the draws (the reference
+    impedance, their centre, walks too far from it), or a spread too wide for it."""
+    head = f"no feasible initial impedance in {cfg.max_attempts} draws (rule {cfg.rule}, spread {cfg.spread})"
+    res = sim.walk(centre, cycles=1)
+    if res.fell or not res.cycles:
+        return f"{head}: the reference impedance the draws are centred on does not walk (the walker falls)"
+    feats = res.cycles[0].prosthetic
+    if acceptable(problem, cfg, feats):
+        return f"{head}; the reference impedance itself is feasible: lower the initial spread"
+    peaks, durs = problem.features_of(feats)
+    target = problem.target
+    off_deg = np.degrees(peaks - target.peaks())
+    names = ("STF", "STE", "SWF", "SWE")
+    excess = np.abs(off_deg) / np.asarray(cfg.accept_peak_deg)
+    if excess.max() >= 1.0 or cfg.rule != InitialRule.RELATIVE:
+        m = int(np.argmax(excess))
+        what = (f"a {names[m]} peak of {np.degrees(peaks[m]):.1f} deg against the target's "
+                f"{np.degrees(target.peaks()[m]):.1f} deg ({off_deg[m]:+.1f} deg)")
+    else:
+        off_s = durs - target.durations()
+        m = int(np.argmax(np.abs(off_s)))
+        what = (f"a {names[m]} duration of {durs[m]:.3f} s against the target's {target.durations()[m]:.3f} s "
+                f"({off_s[m]:+.3f} s)")
+    return (
+        f"the target ({target.source}) is out of reach of the initial draws: the reference impedance they are "
+        f"centred on walks {what}, and no draw around it is accepted "
+        f"({cfg.max_attempts} tried, rule {cfg.rule}); give a target this subject can walk near (for example "
+        "one measured with kneetune walk) or check its units and phase order"
     )
 
 

@@ -178,3 +178,18 @@ def _upgraded(out_dir: str | Path, index: int, summary: dict[str, Any], protocol
     out["manifest"] = trial_manifest(out_dir, index)
     write_text_atomic(tdir / f"{stem}.json", json.dumps(out, indent=1, allow_nan=False))
     return out
+
+
+def trial_record_description(table: Any) -> str | None:
+    """What a Parquet table is if it is a trial record (``kneetune tune``'s ``trials/trial_NNNN.parquet``),
+    in words: ``"a trial record of kneetune tune (trial 0, seed 1234, 20 updates ...)"``; else None."""
+    names = set(table.column_names)
+    if not set(RECORD_COLUMNS) <= names or table.num_rows == 0:
+        return None
+    first = {c: table.column(c)[0].as_py() for c in ("trial", "seed", "success", "tuning_cycles")}
+    cycles = table.column("cycle")[table.num_rows - 1].as_py()
+    outcome = (f"success after {first['tuning_cycles']} cycles" if first["success"]
+               else f"no success in {cycles} cycles")
+    return (f"a trial record of kneetune tune (trial {first['trial']}, seed {first['seed']}, {table.num_rows} "
+            f"updates, {outcome}), not an offline dataset: read it with pyarrow or kneetune's results module; "
+            "datasets come from kneetune data collect")

@@ -48,6 +48,7 @@ from kneetune.tuning.experiment import (
     run_experiment,
 )
 from kneetune.tuning.noise import NOISE_PRESETS
+from kneetune.tuning.protocol import ProtocolConfig
 from kneetune.tuning.stats import mean_interval, wilson_interval
 
 NOISE_LABELS = {
@@ -202,9 +203,23 @@ def row_result(row: Row, summary: dict[str, Any]) -> dict[str, Any]:
         "tuning_cycles_std": summary["tuning_cycles_std"],
         "tuning_cycles_ci95": list(ci) if ci else None,
         "resets_mean": sum(t["resets"] for t in per) / n,
+        **held_counts(per),
+        "max_cycles": (summary.get("protocol") or {}).get("max_cycles"),
         "paper": row.paper.to_dict() if row.paper else None,
         "run_dir": summary.get("run_dir"),
     }
+
+
+def held_counts(per_trial: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success that holds, from a run's per-trial entries: ``held`` (successes that pass the
+    ``held`` test at the end) and ``ended_outside`` (successes whose last update has a phase
+    outside the tolerance); None where a trial summary predates them."""
+    if any("held_at_end" not in t or "final_inside" not in t for t in per_trial):
+        return {"held": None, "held_rate": None, "ended_outside": None}
+    held = sum(1 for t in per_trial if t["success"] and t["held_at_end"])
+    outside = sum(1 for t in per_trial if t["success"] and t["final_inside"] is not None
+                  and not all(t["final_inside"].values()))
+    return {"held": held, "held_rate": held / len(per_trial) if per_trial else 0.0, "ended_outside": outside}
 
 
 @dataclass(frozen=True)
@@ -251,9 +266,13 @@ def _newton_prior_rows(table: str, tuners: tuple[str, ...] | None) -> bool:
 
 
 def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path,
-               tuners: tuple[str, ...] | None = None) -> list[PlannedRun]:
+               tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> list[PlannedRun]:
     """Every experiment of ``table`` with its config and directory (every config validated);
-    ``tuners``: only the rows of these tuners (None: every row)."""
+    ``tuners``: only the rows of these tuners (None: every row); ``criterion``: every row's
+    success criterion instead of the table's own (None: the table's)."""
+    if criterion is not None:
+        return [dataclasses.replace(run, config=with_criterion(run.config, criterion))
+                for run in plan_table(table, base, out_dir, tuners)]
     out = Path(out_dir)
     plan: list[PlannedRun] = []
     supplemental = ""
@@ -273,11 +292,18 @@ def plan_table(table: str, base: ExperimentConfig, out_dir: str | Path,
     return plan
 
 
+def with_criterion(cfg: ExperimentConfig, criterion: str) -> ExperimentConfig:
+    """``cfg`` with success criterion ``criterion``."""
+    return dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, success_criterion=criterion))
+
+
 def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: str = "output directory",
-                tuners: tuple[str, ...] | None = None) -> int:
+                tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> int:
     """Before any work: the table's files and every row's run directory (:func:`check_run_dir`)
     and inputs; returns the number of trials the table holds in all (``tuners``: :func:`plan_table`)."""
     check_row_tuners(table, tuners)
+    if criterion is not None and (table in TRACK_TABLES or table in PICE_TABLES):
+        raise ValueError(f"--criterion applies to the FPI tables, not to {table!r} (its paper's own protocol)")
     out = Path(out_dir)
     check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
     if table in TRACK_TABLES:
@@ -289,7 +315,7 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
 
         return pice_table_trials(table, base)
     total = 0
-    for run in plan_table(table, base, out, tuners):
+    for run in plan_table(table, base, out, tuners, criterion):
         if not run.table_input or Path(run.table_input).exists():
             check_inputs(run.config)
         check_run_dir(run.config, run.run_dir, what)
@@ -298,13 +324,14 @@ def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: s
 
 
 def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path,
-                   tuners: tuple[str, ...] | None = None) -> int:
+                   tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> int:
     """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
     if table in TRACK_TABLES:
         from kneetune.tuning.track_table import track_table_finished
 
         return track_table_finished(out_dir)
-    return sum(finished_trials(run.run_dir, run.config.trials) for run in plan_table(table, base, out_dir, tuners))
+    return sum(finished_trials(run.run_dir, run.config.trials)
+               for run in plan_table(table, base, out_dir, tuners, criterion))
 
 
 def offset_progress(report: ProgressReport | None, offset: int, total: int) -> ProgressReport | None:
@@ -329,6 +356,7 @@ def run_table(
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
     on_progress: ProgressReport | None = None,
     tuners: tuple[str, ...] | None = None,
+    criterion: str | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) every row of ``table`` and write ``table.md``, ``table.json`` and ``table.png``.
 
@@ -338,7 +366,7 @@ def run_table(
     ``tuners``: only these tuners' rows (the FPI tables; None: every row).
     """
     out = Path(out_dir)
-    total = check_table(table, base, out, tuners=tuners)
+    total = check_table(table, base, out, tuners=tuners, criterion=criterion)
     if table in TRACK_TABLES:
         # the tracking tables walk continuously: a dispatched module with its own simulators
         from kneetune.tuning.track_table import run_track_table
@@ -353,12 +381,12 @@ def run_table(
     prior = newton_prior_path(out) if _newton_prior_rows(table, tuners) else None
     if prior is not None:
         _newton_prior(base, prior, factory)
-    for run in plan_table(table, base, out, tuners):
+    for run in plan_table(table, base, out, tuners, criterion):
         try:
             summary = run_experiment(run.config, run.run_dir, factory, on_trial=tag_trials(on_trial, run.key),
                                      on_progress=offset_progress(on_progress, before, total))
         except RunInterrupted:
-            raise RunInterrupted(out, table_finished(table, base, out, tuners), total) from None
+            raise RunInterrupted(out, table_finished(table, base, out, tuners, criterion), total) from None
         before += run.config.trials
         if run.row is not None:
             summary["run_dir"] = str(run.run_dir)
@@ -454,8 +482,9 @@ def markdown(doc: dict[str, Any]) -> str:
     lines = [
         f"### {doc['table']}: {doc['subject']}, {doc['backend']}, {doc['trials']} trials, seed {doc['seed']}",
         "",
-        "| tuner | condition | success [95 % CI] | paper | tuning cycles, mean [95 % CI] | paper | resets/trial |",
-        "|---|---|---|---|---|---|---|",
+        "| tuner | condition | success [95 % CI] | held at end | ended outside | paper | tuning cycles, mean [95 % CI] "
+        "| paper | resets/trial |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in doc["rows"]:
         lo, hi = r["success_ci95"]
@@ -467,8 +496,23 @@ def markdown(doc: dict[str, Any]) -> str:
         p_ok = "" if p is None else pct(p["success_rate"])
         p_cyc = "" if p is None or p["tuning_cycles_mean"] is None else f"{p['tuning_cycles_mean']:.0f}"
         cond = NOISE_LABELS.get(r["noise"], r["noise"])
-        lines.append(f"| {r['label']} | {cond} | {ok} | {p_ok} | {cyc} | {p_cyc} | {r['resets_mean']:.1f} |")
+        held = "-" if r.get("held") is None else f"{pct(r['held_rate'])} ({r['held']}/{r['trials']})"
+        outside = "-" if r.get("ended_outside") is None else str(r["ended_outside"])
+        lines.append(f"| {r['label']} | {cond} | {ok} | {held} | {outside} | {p_ok} | {cyc} | {p_cyc} "
+                     f"| {r['resets_mean']:.1f} |")
     lines.append("")
+    criteria = sorted({str(r.get("criterion")) for r in doc["rows"]})
+    lines.append(f"Success: the rows' criterion ({', '.join(criteria)}), the papers' rule for the table. Held at "
+                 "end: the successful trials whose four phases are inside the tolerance on the success window's "
+                 "count of their last updates (8 of 10 by default) and on the last (criterion `held`). Ended "
+                 "outside: successful trials whose last update has a phase outside the tolerance.")
+    caps = sorted({int(r["max_cycles"]) for r in doc["rows"] if r.get("max_cycles") is not None})
+    if caps and caps[0] < ProtocolConfig().max_cycles:
+        lines.append("")
+        lines.append(f"Capped run: at most {'/'.join(str(c) for c in caps)} gait cycles per trial (--max-cycles), "
+                     f"the papers allow {ProtocolConfig().max_cycles}. A trial that would succeed later counts as "
+                     "failed, so the success rates are lower bounds and the tuning cycles are those of the trials "
+                     "that succeeded within the cap, not comparable with the paper's.")
     if any(r["noise"] == "human" and r["paper"] for r in doc["rows"]):
         lines.append(f"Paper figures for human variability: {_TF}.")
     for note in doc.get("notes", []):
