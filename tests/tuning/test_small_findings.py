@@ -11,12 +11,14 @@ from tests.cli.harness import run_process, snapshot
 def test_default_output_names_carry_the_config_so_a_second_config_gets_its_own_directory(tmp_path: Path) -> None:
     base = ("tune", "--trials", "1", "--json")
     first = run_process(*base, "--max-cycles", "3", cwd=tmp_path)
-    second = run_process(*base, "--max-cycles", "4", cwd=tmp_path)  # used to fail: "holds results of a different config"
+    # the second used to fail: "holds results of a different config"
+    second = run_process(*base, "--max-cycles", "4", cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     assert second.returncode == 0, second.stderr
     dirs = sorted(p.name for p in (tmp_path / "runs" / "tune").iterdir())
     assert len(dirs) == 2 and all(len(d.rsplit("-", 1)[1]) == 8 for d in dirs)
-    again = run_process(*base, "--max-cycles", "3", "--trials", "2", cwd=tmp_path)  # the same config: the same directory
+    # the same config finds the same directory
+    again = run_process(*base, "--max-cycles", "3", "--trials", "2", cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert sorted(p.name for p in (tmp_path / "runs" / "tune").iterdir()) == dirs
     assert json.loads(again.stdout)["trials"] == 2

@@ -191,8 +191,8 @@ def tuning_section(docs: list[dict[str, Any]], command: str, base: ExperimentCon
         f"{100 * base.step.floor_fraction_of_range:g} % of the range width); initial impedance reference x "
         f"(1 + U(-{base.initial.spread:g}, {base.initial.spread:g})). Tuning cycles: mean over the successful "
         "trials with a 95 % t-interval; success with a 95 % Wilson interval; the paper's figures (OpenSim, "
-        "the walker of 1-kg segments) beside ours. Rows marked 'joint rule' use kneetune's first success reading (all four "
-        "phases inside on the same updates). Each run directory resumes.",
+        "the walker of 1-kg segments) beside ours. Rows marked 'joint rule' use kneetune's first success "
+        "reading (all four phases inside on the same updates). Each run directory resumes.",
         "",
     ]
     for doc in docs:
