@@ -175,6 +175,8 @@ def _trials(run_dir: Path, summary: dict[str, Any], cycles_per_update: int, max_
             "phases_outside_initially": [p for p in PHASE_NAMES if not first[f"inside_{p}"][0]],
             "policy_updates": [int(stats.get(f"policy_updates_{m}", 0)) for m in range(4)],
             "resets": t["resets"],
+            # success that holds (criterion `held` at the end); None in a run that predates it
+            "held": None if "held_at_end" not in detail else bool(t["success"] and detail["held_at_end"]),
         })
     return out
 
@@ -204,6 +206,7 @@ def _row_stats(trials: list[dict[str, Any]]) -> dict[str, Any]:
         "phases_outside_tuned_mean": float(np.mean(tuned)), "phases_outside_tuned_ci95": _ci(tuned),
         "trials_with_3_or_more_converged": sum(c >= 3 for c in conv),
         "resets_mean": float(np.mean([t["resets"] for t in trials])),
+        "held": None if any(t.get("held") is None for t in trials) else sum(bool(t["held"]) for t in trials),
     }
 
 
@@ -496,8 +499,11 @@ def _mci(r: dict[str, Any], key: str, digits: int = 2) -> str:
 
 
 def _sr(r: dict[str, Any]) -> str:
+    """Success by the table's criterion (the paper's) with its interval, and beside it how many
+    successes hold at the end (criterion `held`)."""
     lo, hi = r["success_ci95"]
-    return f"{r['successes']}/{r['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %]"
+    held = "" if r.get("held") is None else f", held at end {r['held']}/{r['trials']}"
+    return f"{r['successes']}/{r['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %]{held}"
 
 
 def _plt() -> Any:
