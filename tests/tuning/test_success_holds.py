@@ -82,3 +82,12 @@ def test_a_capped_reproduce_says_so_and_shows_held_beside_the_authors_rule(tmp_p
     assert "Capped run" in r.stdout
     doc = json.loads((tmp_path / "t" / "fpi-table2.json").read_text())
     assert all(row["max_cycles"] == 30 and row["held"] is not None for row in doc["rows"])
+
+
+def test_the_trial_line_says_when_a_success_ends_outside() -> None:
+    from kneetune.cli.tune import _trial_line
+
+    s = {"trial": 1, "success": True, "tuning_cycles": 76, "resets": 0,
+         "final_inside": {"STF": True, "STE": True, "SWF": False, "SWE": False}}
+    assert _trial_line("", s).endswith("ends outside the tolerance in SWF, SWE")
+    assert "outside" not in _trial_line("", {**s, "final_inside": dict.fromkeys(s["final_inside"], True)})

@@ -134,9 +134,11 @@ def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
 def _trial_line(tag: str, s: dict[str, Any]) -> str:
     tc = s["tuning_cycles"]
     failures = s.get("tuner_failures", 0)
+    outside = [p for p, inside in (s.get("final_inside") or {}).items() if not inside]
     return (f"{tag}trial {s['trial']:3d}: {'success' if s['success'] else 'failed '} "
             f"cycles {tc if tc is not None else '-':>4} resets {s['resets']:3d}"
-            + (f" tuner failures {failures}" if failures else ""))
+            + (f" tuner failures {failures}" if failures else "")
+            + (f" ends outside the tolerance in {', '.join(outside)}" if s["success"] and outside else ""))
 
 
 def tune(
@@ -301,6 +303,8 @@ def tune(
         f"{summary['label']} on {summary['subject']} ({summary['backend']}, noise {summary['noise']}, "
         f"criterion {summary['criterion']}): success {100 * summary['success_rate']:.0f} % of {summary['trials']}, "
         "tuning cycles " + (f"{m:.0f} +- {s:.0f}" if m is not None and s is not None else "-")
+        + (f"; {summary['successes_ending_outside']} of the successes end with a phase outside the tolerance "
+           f"(held at end: {100 * summary['held_rate']:.0f} %)" if summary["successes_ending_outside"] else "")
         + (f"; tuner failures {failures} (updates with a non-finite action: the impedance was held)"
            if failures else "")
         + f"; results in {out_dir}" + (f"; figure {plot}" if plot else "")
