@@ -42,3 +42,29 @@ def test_a_sigterm_in_a_deferred_block_is_raised_when_the_block_ends() -> None:
     assert reached == ["end of block"]
     assert stop_cause() == "SIGTERM"
     assert signal.getsignal(signal.SIGTERM) is interrupts._on_sigterm
+
+
+def test_a_ctrl_c_during_an_optional_import_is_held_until_the_import_ends(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a KeyboardInterrupt inside a binary module's initialisation becomes "ImportError: initialization
+    # failed", which used to be reported as a broken install (exit 2) instead of Ctrl-C (130)
+    import importlib
+    import types
+
+    from kneetune import extras
+
+    finished = []
+
+    def slow_import(name: str) -> types.ModuleType:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # Python runs the handler here
+        finished.append(name)
+        return types.ModuleType(name)
+
+    monkeypatch.setattr(importlib, "import_module", slow_import)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            extras.import_optional("somebinary", extra=None, needed_for="a test")
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert finished == ["somebinary"]

@@ -60,8 +60,13 @@ def import_optional(module: str, *, extra: str | None, needed_for: str) -> Modul
     opensim backend"`` or ``"--export-osim"``.  An import that fails inside an
     installed package (a broken binary) is reported with its own reason.
     """
+    from kneetune.interrupts import interrupts_deferred
+
     try:
-        return importlib.import_module(module)
+        # a Ctrl-C or SIGTERM inside a binary module's initialisation would become ImportError
+        # ("initialization failed") and be reported as a broken install: hold it until the import ends
+        with interrupts_deferred():
+            return importlib.import_module(module)
     except ImportError as exc:
         if is_installed(module):
             raise MissingExtraError(

@@ -126,6 +126,8 @@ def test_cli_tune_json(tmp_path: Path, fake_backend: None) -> None:
         "tuning_cycles_mean",
         "tuning_cycles_std",
         "tuner_failures",
+        "successes_ending_outside",
+        "held_rate",
         "per_trial",
     }
     assert obj["criterion"] == "phase" and obj["protocol"]["success_required"] == 8
@@ -141,6 +143,8 @@ def test_cli_tune_json(tmp_path: Path, fake_backend: None) -> None:
         "rms_duration_error_pct_final",
         "phase_converged_cycle",
         "tuner_failures",
+        "final_inside",
+        "held_at_end",
     }
     assert set(obj["per_trial"][0]["phase_converged_cycle"]) == {"STF", "STE", "SWF", "SWE"}
 
