@@ -18,7 +18,8 @@ EXIT_USAGE = 2
 
 #: the subject presets as CLI choices (the same names as ``kneetune.subjects.SUBJECT_NAMES``; a test checks it)
 SubjectName = Literal["tutorial", "adult"]
-SUBJECT_HELP = "Subject preset: tutorial (the papers' 1-kg walker) or adult (Winter's anthropometry)."
+SUBJECT_HELP = ("Subject preset: tutorial (the papers' walker, 5 segments of 1 kg: 5 kg) or adult (Winter's "
+                "anthropometry).")
 MASS_HELP = "Adult body mass in kg (default 70)."
 HEIGHT_HELP = "Adult height in m (default 1.75)."
 #: ``--mass-kg`` and ``--height-m`` of every command that builds a subject (the adult's ranges)
@@ -51,11 +52,14 @@ def user_errors() -> Iterator[None]:
     """Turn ValueError / FileNotFoundError from the library into :func:`fail`.
 
     This covers :class:`~kneetune.report.atomic.OutputPathError` and
-    :class:`~kneetune.extras.MissingExtraError` (both ValueErrors).
+    :class:`~kneetune.extras.MissingExtraError` (both ValueErrors), and an output
+    directory or file held by another run (:class:`~kneetune.runlock.RunDirLocked`).
     """
+    from kneetune.runlock import RunDirLocked
+
     try:
         yield
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, FileNotFoundError, KeyError, RunDirLocked) as exc:
         fail(str(exc) if not isinstance(exc, KeyError) else f"unknown key {exc}")
 
 

@@ -41,6 +41,7 @@ def pretrain(
 ) -> None:
     """Train a tuner before any online cycle (PICE's Algorithm 1 on offline data, a prior, ...)."""
     from kneetune.experiment.config import ExperimentConfig, load_config
+    from kneetune.runguard import output_file_lock
     from kneetune.tuners import registry
     from kneetune.tuners.registry import PretrainRequest
 
@@ -59,7 +60,8 @@ def pretrain(
             out=str(out), data_files=tuple(str(p) for p in data or ()), population=population, seed=seed,
             subject=subject, mass_kg=mass_kg, height_m=height_m, backend=backend, experiment=base,
         )
-        summary = hook(base.settings(tuner), request)
+        with output_file_lock(out):
+            summary = hook(base.settings(tuner), request)
     if json_out:
         print_json(summary)
         return

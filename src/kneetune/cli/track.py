@@ -110,9 +110,11 @@ def track(
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object.")] = False,
 ) -> None:
     """Track the intact knee (dHDP paper): N trials of a tuner in a scenario, continuous walking."""
-    from kneetune.experiment.config import ExperimentConfig, load_config, with_overrides
+    from kneetune.experiment.config import ExperimentConfig, load_config, to_dict, with_overrides
+    from kneetune.experiment.run_names import config_tag
     from kneetune.experiment.track import run_tracking
     from kneetune.experiment.track_plot import plot_tracking_trial
+    from kneetune.runguard import hold, refuse_if_held
     from kneetune.task.tracking import TrackingConfig
 
     output_file(plot, "--plot")
@@ -135,7 +137,8 @@ def track(
             raise ValueError(f"--policies {str(policies)!r} is not a directory (a training run of kneetune track)")
         factory = continuous_factory(cfg.backend)
         out_dir = out or Path("runs") / "track" / (
-            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-{tc.contact}-s{cfg.seed}")
+            f"{tc.scenario}-{tc.stage}-{cfg.label()}-{cfg.subject}-{cfg.backend}-{tc.walk}-{tc.contact}-s{cfg.seed}"
+            f"-{config_tag(cfg, tracking=to_dict(tc))}")
 
         def on_trial(s: dict[str, Any]) -> None:
             if not json_out:
@@ -144,7 +147,8 @@ def track(
                       f"steps {f'{st:.1f}' if st is not None else '-':>6} cycles {s['cycles_run']:4d} "
                       f"resets {s['resets']:3d} falls {s['walker_falls']}", file=sys.stderr)
 
-        with _resumable(out_dir):
+        refuse_if_held(out_dir)
+        with hold(out_dir), _resumable(out_dir):
             summary = run_tracking(cfg, tc, out_dir, factory, policies_dir=policies, on_trial=on_trial)
         if plot is not None:
             if plot_trial >= summary["trials"]:

@@ -40,6 +40,7 @@ from kneetune.tuners import registry
 NoiseName = Literal["none", "sensor5", "sensor10", "actuator5", "actuator10", "human"]  # tuning.noise.NOISE_PRESETS
 ExecutorName = Literal["process", "ray"]  # tuning.config.EXECUTORS
 FPIMode = Literal["batch", "incremental"]  # tuners.fpi.MODES
+CriterionName = Literal["phase", "simultaneous", "joint", "held"]  # tuning.success.SuccessCriterion
 TableName = Literal[  # tuning.reproduce.TABLES
     "fpi-table2", "fpi-table3", "fpi-table4", "dhdp-table3", "dhdp-table3-episodic", "pice-fig4", "pice-table2",
     "pice-fig8"]
@@ -56,6 +57,19 @@ EXECUTOR_HELP = "process: a local process pool; ray: one Ray task per trial (nee
 ADDRESS_HELP = "Ray cluster address (with --executor ray; default: a local Ray started for the run)."
 BACKEND_HELP = "Physics engine."
 BENCH_OUT_HELP = "Benchmarks file to update (its other sections are kept)."
+
+
+def _criterion_help(default: str) -> str:
+    from kneetune.task.success import CRITERION_HELP
+
+    return ("Success criterion: " + "; ".join(f"{k.value}: {v}" for k, v in CRITERION_HELP.items())
+            + f" (default: {default}).")
+
+
+Criterion = Annotated[CriterionName | None, typer.Option(
+    help=_criterion_help("the config's, else phase, the authors' rule"), show_default=False)]
+TableCriterion = Annotated[CriterionName | None, typer.Option(
+    help=_criterion_help("the table's own, the papers' rule") + " FPI tables only.", show_default=False)]
 
 
 def _cfg_default(text: str, value: object) -> str:
@@ -125,15 +139,16 @@ def _tuner_options(cfg: ExperimentConfig, given: dict[str, Any]) -> ExperimentCo
 
 @contextmanager
 def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
-    """Ctrl-C during a run: one line saying what was kept and how to resume (exit 130)."""
+    """Ctrl-C or SIGTERM during a run: one line saying what was kept and how to resume (exit 130, 143)."""
     from kneetune.experiment.tune import RunInterrupted
+    from kneetune.interrupts import stop_cause
 
     try:
         yield
     except RunInterrupted as exc:
         left = exc.total - exc.finished
         raise Interrupted(
-            f"stopped by Ctrl-C; kept {exc.finished} finished trial{'s' if exc.finished != 1 else ''} of "
+            f"stopped by {stop_cause()}; kept {exc.finished} finished trial{'s' if exc.finished != 1 else ''} of "
             f"{exc.total} in {str(out_dir)!r} (complete files; {left} stopped or not started); to resume, "
             f"rerun the same command with {option} {out_dir}"
         ) from None
@@ -142,9 +157,11 @@ def _resumable(out_dir: Path, option: str = "--out") -> Iterator[None]:
 def _trial_line(tag: str, s: dict[str, Any]) -> str:
     tc = s["tuning_cycles"]
     failures = s.get("tuner_failures", 0)
+    outside = [p for p, inside in (s.get("final_inside") or {}).items() if not inside]
     return (f"{tag}trial {s['trial']:3d}: {'success' if s['success'] else 'failed '} "
             f"cycles {tc if tc is not None else '-':>4} resets {s['resets']:3d}"
-            + (f" tuner failures {failures}" if failures else ""))
+            + (f" tuner failures {failures}" if failures else "")
+            + (f" ends outside the tolerance in {', '.join(outside)}" if s["success"] and outside else ""))
 
 
 def tune(
@@ -224,10 +241,12 @@ def tune(
                      show_default=False),
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object (no progress bar).")] = False,
+    criterion: Criterion = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory; a rerun resumes its finished trials (default: "
-                          "runs/tune/<label>-<subject>-<backend>-<noise>-s<seed>).", show_default=False),
+                          "runs/tune/<label>-<subject>-<backend>-<noise>-s<seed>-<config hash>).",
+                     show_default=False),
     ] = None,
     config: Annotated[
         Path | None, typer.Option(help="Experiment config TOML (the options override it).", show_default=False)
@@ -236,6 +255,7 @@ def tune(
     """Run N tuning trials of a registered tuner and summarise success rate and tuning time."""
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
+    from kneetune.experiment.run_names import config_tag
     from kneetune.experiment.trial_plot import plot_trial as draw_trial
     from kneetune.experiment.tune import check_experiment, run_experiment
 
@@ -257,6 +277,7 @@ def tune(
             address=address,
             target_file=str(target) if target else None,
             protocol__max_cycles=max_cycles,
+            protocol__success_criterion=criterion,
         )
         cfg = _tuner_options(cfg, {"--fpi-mode": fpi_mode, "--per": per or None, "--supplemental": supplemental})
         for option, field_name, value in (("--policy", "policy_file", policy), ("--prior", "prior_file", prior)):
@@ -271,7 +292,8 @@ def tune(
         if plot is not None and index >= cfg.trials:
             raise ValueError(f"--plot-trial {index} must be in [0, {cfg.trials - 1}] (the run has {cfg.trials})")
     factory = simulator_factory(cfg.backend)
-    out_dir = out or Path("runs") / "tune" / f"{cfg.label()}-{cfg.subject}-{cfg.backend}-{cfg.noise}-s{cfg.seed}"
+    out_dir = out or Path("runs") / "tune" / (
+        f"{cfg.label()}-{cfg.subject}-{cfg.backend}-{cfg.noise}-s{cfg.seed}-{config_tag(cfg)}")
     _png(plot, "--plot")
     with user_errors():
         check_experiment(cfg, out_dir, "--out")
@@ -296,6 +318,8 @@ def tune(
         f"{summary['label']} on {summary['subject']} ({summary['backend']}, noise {summary['noise']}, "
         f"criterion {summary['criterion']}): success {100 * summary['success_rate']:.0f} % of {summary['trials']}, "
         "tuning cycles " + (f"{m:.0f} +- {s:.0f}" if m is not None and s is not None else "-")
+        + (f"; {summary['successes_ending_outside']} of the successes end with a phase outside the tolerance "
+           f"(held at end: {100 * summary['held_rate']:.0f} %)" if summary["successes_ending_outside"] else "")
         + (f"; tuner failures {failures} (updates with a non-finite action: the impedance was held)"
            if failures else "")
         + f"; results in {out_dir}" + (f"; figure {plot}" if plot else "")
@@ -324,18 +348,22 @@ def reproduce(
     tuners: Annotated[str | None, typer.Option(
         help="Comma-separated tuners: only their rows (FPI tables; default: every registered tuner's rows).",
         show_default=False)] = None,
+    criterion: TableCriterion = None,
     config: Annotated[Path | None, typer.Option(help="Base experiment config TOML.", show_default=False)] = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Output directory, one run directory per row; a rerun resumes (default: "
-                          "runs/reproduce/<table>-<subject>-<backend>-s<seed>).", show_default=False),
+                          "runs/reproduce/<table>-<subject>-<backend>-s<seed>-<config hash>).",
+                     show_default=False),
     ] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print exactly one JSON object (no progress bar).")] = False,
 ) -> None:
     """One paper table: every row with 95 % intervals and the paper's figures; Markdown, JSON and PNG."""
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
+    from kneetune.experiment.run_names import config_tag
     from kneetune.reproduce.tables import check_table, run_table
+    from kneetune.runguard import hold, refuse_if_held
 
     with user_errors():
         base = load_config(config) if config else ExperimentConfig()
@@ -345,19 +373,22 @@ def reproduce(
         )
         _address(address, executor)
     factory = simulator_factory(backend)
-    out_dir = out or Path("runs") / "reproduce" / f"{table}-{base.subject}-{backend}-s{seed}"
     row_tuners = None if tuners is None else tuple(t.strip() for t in tuners.split(",") if t.strip())
+    tag = config_tag(base, table=table, tuners=row_tuners, criterion=criterion)
+    out_dir = out or Path("runs") / "reproduce" / f"{table}-{base.subject}-{backend}-s{seed}-{tag}"
     with user_errors():
-        check_table(table, base, out_dir, "--out", tuners=row_tuners)
+        refuse_if_held(out_dir)
+        check_table(table, base, out_dir, "--out", tuners=row_tuners, criterion=criterion)
 
     def on_trial(tag: str, s: dict[str, Any]) -> None:
         if not json_out:
             print(_trial_line(f"{tag} ", s), file=sys.stderr)
 
-    with user_errors(), _resumable(out_dir), counting_bar(
+    with user_errors(), hold(out_dir), _resumable(out_dir), counting_bar(
         table, enabled=show_progress(json_out), unit="trials"
     ) as report:
-        doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report, tuners=row_tuners)
+        doc = run_table(table, base, out_dir, factory, on_trial=on_trial, on_progress=report, tuners=row_tuners,
+                        criterion=criterion)
     if json_out:
         print_json(doc)
         return
@@ -394,6 +425,7 @@ def demo(
         run_one,
     )
     from kneetune.phases import PHASE_NAMES
+    from kneetune.runguard import hold
 
     with user_errors():
         cfg = ExperimentConfig(tuner="fpi", subject=subject, backend=backend, seed=seed, trials=trial + 1)
@@ -404,7 +436,9 @@ def demo(
     output_dir(out, "--out", files=(png.name, conv.name))
     with user_errors():
         check_experiment(cfg, run_dir, "--out")
-    with user_errors(), progress_bar("FPI tuning", max_cycles, unit="cycles", enabled=show_progress(False)) as update:
+    with user_errors(), hold(run_dir), progress_bar("FPI tuning", max_cycles, unit="cycles",
+                                                    enabled=show_progress(False)) as update:
+        check_experiment(cfg, run_dir, "--out")  # again, under the lock
         sim = build_simulator(cfg, factory)
         problem = build_problem(cfg, sim)
         prepare_output(cfg, run_dir, problem)
@@ -500,6 +534,7 @@ def bench_tuning(
     from kneetune.cli.progress import counting_bar, show_progress
     from kneetune.experiment.config import load_config, with_overrides
     from kneetune.reproduce.tables import check_table
+    from kneetune.runguard import hold, refuse_if_held
 
     output_file(out, "--out", readable=True)
     with user_errors():
@@ -508,6 +543,7 @@ def bench_tuning(
     factory = simulator_factory(backend)
     output_dir(runs_dir, "--runs-dir")
     with user_errors():
+        refuse_if_held(runs_dir)
         for cfg, table_dir in tuning_benchmark_plan(runs_dir, base):
             check_table("fpi-table3", cfg, table_dir, "--runs-dir")
 
@@ -515,7 +551,7 @@ def bench_tuning(
         if not json_out:
             print(_trial_line(f"{tag} ", s), file=sys.stderr)
 
-    with user_errors(), _resumable(runs_dir, "--runs-dir"), counting_bar(
+    with user_errors(), hold(runs_dir), _resumable(runs_dir, "--runs-dir"), counting_bar(
         "fpi-table3", enabled=show_progress(json_out), unit="trials"
     ) as report:
         docs = run_tuning_benchmark(factory, runs_dir, base, on_trial=on_trial, on_progress=report)
@@ -546,12 +582,14 @@ def bench_tuning_engines(
     """The same tuning trials on MuJoCo and OpenSim, noise-free (BENCHMARKS.md 'tuning-engines')."""
     from kneetune.bench.tuners import engine_tuning_plan, run_engine_tuning_check, write_engine_tuning_section
     from kneetune.experiment.tune import check_experiment
+    from kneetune.runguard import hold, refuse_if_held
 
     _check_tuner(tuner)
     output_file(out, "--out", readable=True)
     output_dir(runs_dir, "--runs-dir")
     engines = ("mujoco", "opensim")
     with user_errors():
+        refuse_if_held(runs_dir)
         base = ExperimentConfig(tuner=tuner, subject=subject, trials=trials, workers=workers, seed=seed)
         for _, (cfg, run_dir) in engine_tuning_plan(runs_dir, base, engines):
             check_experiment(cfg, run_dir, "--runs-dir")
@@ -561,7 +599,7 @@ def bench_tuning_engines(
         if not json_out:
             print(_trial_line(tag, s), file=sys.stderr)
 
-    with user_errors(), _resumable(runs_dir, "--runs-dir"):
+    with user_errors(), hold(runs_dir), _resumable(runs_dir, "--runs-dir"):
         summaries = run_engine_tuning_check(factories, runs_dir, base, on_trial=on_trial)
     command = (f"kneetune bench tuning-engines --tuner {tuner} --subject {subject} --trials {trials} "
                f"--workers {workers} --seed {seed}")

@@ -47,14 +47,15 @@ def _watch_driver(parent: int, driver: int) -> None:
 def die_with_driver(driver: int) -> None:
     """Make this worker process end when process ``driver`` ends, and leave Ctrl-C to the driver.
 
-    SIGINT is ignored (a terminal sends it to the whole process group; the
-    driver stops the workers itself); on Linux the kernel kills the worker
+    SIGINT and SIGTERM are ignored (a terminal, or ``timeout``, sends them to the
+    whole process group; the driver stops the workers itself); on Linux the kernel kills the worker
     when its parent dies (``PR_SET_PDEATHSIG``); everywhere, a daemon thread
     exits the worker when it is reparented or the driver no longer exists.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     parent = os.getppid()
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
@@ -68,13 +69,13 @@ def die_with_driver(driver: int) -> None:
 
 @contextlib.contextmanager
 def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT while workers are started, so that none starts with Python's handler
-    (they inherit the mask and unblock it after ignoring SIGINT); a Ctrl-C meanwhile is
+    """Block SIGINT and SIGTERM while workers are started, so that none starts with Python's
+    handler (they inherit the mask and unblock it after ignoring both); a signal meanwhile is
     delivered when the block ends."""
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         yield
     finally:
@@ -87,6 +88,7 @@ def _stop_pool(pool: ProcessPoolExecutor, futures: dict[Future[Any], int]) -> No
         fut.cancel()
     kill = getattr(pool, "kill_workers", None)  # Python >= 3.14
     processes = [] if callable(kill) else list(getattr(pool, "_processes", {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)  # shutdown() forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     if callable(kill):
         kill()
@@ -96,6 +98,11 @@ def _stop_pool(pool: ProcessPoolExecutor, futures: dict[Future[Any], int]) -> No
     for p in processes:
         with contextlib.suppress(OSError, ValueError, AttributeError, AssertionError):
             p.join(timeout=2.0)
+    if isinstance(manager, threading.Thread):
+        # let the pool's thread finish closing its pipes now: at exit, Python's hook would
+        # otherwise write to a pipe that thread is closing (16 lines of "Exception ignored ...
+        # Bad file descriptor" after the command's one-line error)
+        manager.join(timeout=5.0)
 
 
 def _pool_init(driver: int, initializer: Callable[..., None], initargs: tuple[Any, ...]) -> None:

@@ -7,8 +7,12 @@
   The initial impedance of trial ``i`` therefore depends only on the run seed
   and ``i`` (and the subject, backend, measurement and initial rule), so
   different tuners and noise conditions start from the same settings trial
-  by trial (paired comparisons).  The table of initial impedances is drawn
-  once, in the driver, and written to ``initial.json``.
+  by trial (paired comparisons).  Each trial draws its own initial impedance
+  when it starts (the first in the driver, before any file is written, so that
+  a target no draw can start near is refused with nothing left behind); the
+  draws are collected in ``initial.json`` as the trials finish.  A run of
+  100 000 trials therefore starts walking at once instead of drawing all
+  its initial impedances first.
 * Trials run serially, in ``workers`` processes (``executor = "process"``)
   or as Ray tasks (``executor = "ray"``, on a local Ray or the cluster at
   ``address``); each worker builds its own simulator, returns the trial's
@@ -36,6 +40,7 @@ import contextlib
 import json
 import math
 import os
+import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig, to_dict
+from kneetune.experiment.manifest import rerun_damaged
 from kneetune.experiment.pool import run_in_processes
 from kneetune.experiment.results import (
     read_trial_summary,
@@ -58,6 +64,7 @@ from kneetune.fileio import read_json
 from kneetune.impedance import Impedance
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
+from kneetune.runguard import hold, refuse_if_held
 from kneetune.runs import Run
 from kneetune.sim.simulator import Simulator
 from kneetune.subjects import Subject, make_subject
@@ -149,6 +156,19 @@ class TrialOutcome:
     artefacts: dict[str, Any]
     seed: int
     attempts: int
+    initial: InitialDraw | None = None  #: the draw the trial started from (set by :func:`run_drawn`)
+
+
+def run_drawn(cfg: ExperimentConfig, index: int, sim: Simulator, problem: TuningProblem,
+              initial: InitialDraw | None, *, cache: dict[str, Any] | None = None,
+              spec: TunerSpec[Any] | None = None) -> TrialOutcome:
+    """:func:`run_one`, drawing the trial's initial impedance first (from its own stream, so the
+    same as a draw in the driver) when ``initial`` is None: the draws of a large run are made
+    by the workers, trial by trial, instead of all before the first trial."""
+    draw = initial if initial is not None else draw_initial_table(cfg, sim, problem, [index])[index]
+    out = run_one(cfg, index, sim, problem, draw, cache=cache, spec=spec)
+    out.initial = draw
+    return out
 
 
 def run_one(
@@ -196,6 +216,7 @@ def check_run_dir(cfg: ExperimentConfig, out_dir: str | Path,
     ValueError (naming ``what`` and the file) otherwise; nothing is written.
     """
     out = Path(out_dir)
+    refuse_if_held(out)  # first: another run's half-written files would give a misleading reason
     check_output_dir(out, what, files=RUN_FILES)
     if (out / "trials").exists():
         check_output_dir(out / "trials", what)
@@ -214,7 +235,10 @@ def check_run_dir(cfg: ExperimentConfig, out_dir: str | Path,
             )
     read_initial_table(out)
     done: dict[int, dict[str, Any]] = {}
+    names = set(os.listdir(out / "trials")) if (out / "trials").is_dir() else set()
     for i in range(cfg.trials):
+        if f"trial_{i:04d}.json" not in names:  # not finished (a trial's seed costs a SeedSequence)
+            continue
         s = read_trial_summary(out, i, trial_seed(cfg.seed, i))
         if s is not None:
             done[i] = s
@@ -276,31 +300,36 @@ def _worker_init(cfg: ExperimentConfig, factory: SimulatorFactory) -> None:
     _WORKER.update(cfg=cfg, sim=sim, problem=build_problem(cfg, sim), cache={}, spec=registry.get(cfg.tuner))
 
 
-def _worker_run(index: int, initial: InitialDraw) -> TrialOutcome:
-    return run_one(_WORKER["cfg"], index, _WORKER["sim"], _WORKER["problem"], initial, cache=_WORKER["cache"],
-                   spec=_WORKER["spec"])
+Todo = dict[int, InitialDraw | None]
+"""The trials to run, each with its initial draw or None (drawn by the trial, :func:`run_drawn`)."""
 
 
-def _ray_trial(cfg: ExperimentConfig, factory: SimulatorFactory, index: int, initial: InitialDraw) -> TrialOutcome:
+def _worker_run(index: int, initial: InitialDraw | None) -> TrialOutcome:
+    return run_drawn(_WORKER["cfg"], index, _WORKER["sim"], _WORKER["problem"], initial, cache=_WORKER["cache"],
+                     spec=_WORKER["spec"])
+
+
+def _ray_trial(cfg: ExperimentConfig, factory: SimulatorFactory, index: int,
+               initial: InitialDraw | None) -> TrialOutcome:
     """One trial as a self-contained Ray task (builds its own simulator)."""
     sim = build_simulator(cfg, factory)
-    return run_one(cfg, index, sim, build_problem(cfg, sim), initial)
+    return run_drawn(cfg, index, sim, build_problem(cfg, sim), initial, spec=registry.get(cfg.tuner))
 
 
-def _run_serial(cfg: ExperimentConfig, sim: Simulator, problem: TuningProblem, todo: dict[int, InitialDraw],
+def _run_serial(cfg: ExperimentConfig, sim: Simulator, problem: TuningProblem, todo: Todo,
                 cache: dict[str, Any]) -> Generator[tuple[int, TrialOutcome], None, None]:
     spec = registry.get(cfg.tuner)
     for i, draw in todo.items():
-        yield i, run_one(cfg, i, sim, problem, draw, cache=cache, spec=spec)
+        yield i, run_drawn(cfg, i, sim, problem, draw, cache=cache, spec=spec)
 
 
 def _run_processes(cfg: ExperimentConfig, factory: SimulatorFactory, workers: int,
-                   todo: dict[int, InitialDraw]) -> Generator[tuple[int, TrialOutcome], None, None]:
+                   todo: Todo) -> Generator[tuple[int, TrialOutcome], None, None]:
     return run_in_processes(workers, _worker_init, (cfg, factory), _worker_run, todo)
 
 
 def _run_ray(cfg: ExperimentConfig, factory: SimulatorFactory, workers: int,
-             todo: dict[int, InitialDraw]) -> Generator[tuple[int, TrialOutcome], None, None]:
+             todo: Todo) -> Generator[tuple[int, TrialOutcome], None, None]:
     from kneetune.extras import import_optional
 
     ray: Any = import_optional("ray", extra="ray", needed_for="--executor ray")
@@ -343,14 +372,19 @@ def run_experiment(
     """Run the trials of ``cfg`` not yet finished in ``out_dir``; return the run summary.
 
     Everything that can be checked is checked before any work
-    (:func:`check_experiment`); nothing is written before.  ``on_trial`` gets each
+    (:func:`check_experiment`); nothing is written before.  The run holds the
+    directory's lock (:mod:`kneetune.runguard`): a second run into it is refused
+    with one line naming this one's PID.  ``on_trial`` gets each
     finished trial's summary, ``on_progress(finished, total)`` is called once
     before the first trial and after each.  Ctrl-C raises :class:`RunInterrupted`
     after stopping the workers; the finished trials are kept.
     """
-    done = check_experiment(cfg, out_dir)
+    check_experiment(cfg, out_dir)  # nothing, not even the lock, is created for a refused run
     try:
-        return _run(cfg, Path(out_dir), factory, done, on_trial, on_progress)
+        with hold(out_dir):  # one run per directory; its files checked again, now that no other run writes
+            done = check_run_dir(cfg, out_dir)
+            rerun_damaged(out_dir, cfg.trials, done, cfg.protocol)
+            return _run(cfg, Path(out_dir), factory, done, on_trial, on_progress)
     except KeyboardInterrupt:
         # counted on disk: Ctrl-C may come between a trial's last file and its bookkeeping
         raise RunInterrupted(out_dir, finished_trials(out_dir, cfg.trials), cfg.trials) from None
@@ -367,13 +401,14 @@ def _run(cfg: ExperimentConfig, out_dir: Path, factory: SimulatorFactory, done: 
     problem = build_problem(cfg, sim)
     cache: dict[str, Any] = {}
     registry.get(cfg.tuner).build(cfg.settings(), BuildContext(problem, np.random.default_rng(0), sim, cache))
+    todo: Todo = dict.fromkeys(i for i in range(cfg.trials) if i not in done)
+    if todo:  # one draw before any file: a target no draw can start near is refused with nothing written
+        first = next(iter(todo))
+        todo[first] = draw_initial_table(cfg, sim, problem, [first])[first]
     prepare_output(cfg, out_dir, problem)
+    table = InitialTableWriter(out_dir)  # the other draws are made by the trials themselves
     if on_progress:
         on_progress(len(done), cfg.trials)
-    todo_idx = [i for i in range(cfg.trials) if i not in done]
-    todo = draw_initial_table(cfg, sim, problem, todo_idx) if todo_idx else {}
-    if todo:
-        record_initial_table(out_dir, todo)
     workers = min(cfg.workers, len(todo)) if todo else 1
     if cfg.executor == "ray":
         results = _run_ray(cfg, factory, workers, todo)
@@ -383,14 +418,18 @@ def _run(cfg: ExperimentConfig, out_dir: Path, factory: SimulatorFactory, done: 
         results = _run_processes(cfg, factory, min(workers, os.cpu_count() or 1), todo)
     try:
         for i, out in results:
+            table.add(i, out.initial)  # first: an interrupt after the trial's files still records its draw
             write_trial(out_dir, i, out.seed, out.record, out.summary, out.artefacts)
             done[i] = out.summary
             if on_trial:
                 on_trial(out.summary)
             if on_progress:
                 on_progress(len(done), cfg.trials)
+        table.flush()
     finally:
         results.close()  # stops the workers (if Ctrl-C came while the driver was writing a trial)
+        with contextlib.suppress(OSError, ValueError):  # Ctrl-C, or an error that is already reported
+            table.flush()
     trials = [done[i] for i in range(cfg.trials)]
     summary = run_summary(cfg.tuner, sim.subject.name, sim.backend, cfg.noise, trials, cfg.protocol)
     summary["label"] = cfg.label()
@@ -428,6 +467,31 @@ def record_initial_table(out_dir: str | Path, draws: dict[int, InitialDraw]) -> 
     table.update({str(i): d.to_dict() for i, d in draws.items()})
     text = json.dumps(dict(sorted(table.items(), key=lambda kv: int(kv[0]))), indent=1, allow_nan=False)
     write_text_atomic(path, text)
+
+
+class InitialTableWriter:
+    """Adds the trials' draws to ``initial.json`` as the trials finish: at once for the first,
+    then at most every ``interval_s`` (the file is rewritten whole) and at :meth:`flush`."""
+
+    def __init__(self, out_dir: str | Path, interval_s: float = 10.0) -> None:
+        self.out_dir = Path(out_dir)
+        self.interval_s = interval_s
+        self._pending: dict[int, InitialDraw] = {}
+        self._last = -math.inf
+        if not (self.out_dir / "initial.json").exists():
+            record_initial_table(self.out_dir, {})
+
+    def add(self, index: int, draw: InitialDraw | None) -> None:
+        if draw is not None:
+            self._pending[index] = draw
+        if time.monotonic() - self._last >= self.interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._pending:
+            record_initial_table(self.out_dir, self._pending)
+            self._pending = {}
+        self._last = time.monotonic()
 
 
 def initial_impedance(out_dir: str | Path, index: int) -> Impedance | None:

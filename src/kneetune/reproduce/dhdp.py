@@ -275,9 +275,9 @@ def _table_finished(table: str, base: ExperimentConfig, out: Path, tuners: tuple
 
 def _table_run(table: str, base: ExperimentConfig, out: Path, factory: SimulatorFactory, *, total: int,
          on_trial: OnTrial = None, on_progress: ProgressReport | None = None,
-         tuners: tuple[str, ...] | None = None) -> dict[str, Any]:
+         tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> dict[str, Any]:
     # the tracking tables walk continuously: their own simulators, not the factory's
-    del factory, tuners
+    del factory, tuners, criterion  # no --criterion here (TableSpec.criteria is False)
     return run_track_table(table, base, out, on_trial=on_trial, on_progress=on_progress, total=total)
 
 

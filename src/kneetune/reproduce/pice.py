@@ -165,7 +165,8 @@ def _trials(run_dir: Path, summary: dict[str, Any], cycles_per_update: int, max_
     out = []
     run = Run(run_dir)
     for i, t in enumerate(summary["per_trial"]):
-        stats = run.trial(i).summary()["tuner_stats"]
+        detail = run.trial(i).summary()
+        stats = detail["tuner_stats"]
         first = run.trial(i).records().slice(0, 1).to_pydict()
         updates = t["tuning_cycles"] // cycles_per_update if t["success"] else None
         out.append({
@@ -176,6 +177,8 @@ def _trials(run_dir: Path, summary: dict[str, Any], cycles_per_update: int, max_
             "phases_outside_initially": [p for p in PHASE_NAMES if not first[f"inside_{p}"][0]],
             "policy_updates": [int(stats.get(f"policy_updates_{m}", 0)) for m in range(4)],
             "resets": t["resets"],
+            # success that holds (criterion `held` at the end); None in a run that predates it
+            "held": None if "held_at_end" not in detail else bool(t["success"] and detail["held_at_end"]),
         })
     return out
 
@@ -205,6 +208,7 @@ def _row_stats(trials: list[dict[str, Any]]) -> dict[str, Any]:
         "phases_outside_tuned_mean": float(np.mean(tuned)), "phases_outside_tuned_ci95": _ci(tuned),
         "trials_with_3_or_more_converged": sum(c >= 3 for c in conv),
         "resets_mean": float(np.mean([t["resets"] for t in trials])),
+        "held": None if any(t.get("held") is None for t in trials) else sum(bool(t["held"]) for t in trials),
     }
 
 
@@ -497,8 +501,11 @@ def _mci(r: dict[str, Any], key: str, digits: int = 2) -> str:
 
 
 def _sr(r: dict[str, Any]) -> str:
+    """Success by the table's criterion (the paper's) with its interval, and beside it how many
+    successes hold at the end (criterion `held`)."""
     lo, hi = r["success_ci95"]
-    return f"{r['successes']}/{r['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %]"
+    held = "" if r.get("held") is None else f", held at end {r['held']}/{r['trials']}"
+    return f"{r['successes']}/{r['trials']} [{100 * lo:.0f}, {100 * hi:.0f} %]{held}"
 
 
 def _plt() -> Any:
@@ -524,8 +531,8 @@ def _table_finished(table: str, base: ExperimentConfig, out: Path, tuners: tuple
 
 def _table_run(table: str, base: ExperimentConfig, out: Path, factory: SimulatorFactory, *, total: int,
          on_trial: OnTrial = None, on_progress: ProgressReport | None = None,
-         tuners: tuple[str, ...] | None = None) -> dict[str, Any]:
-    del total, tuners
+         tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> dict[str, Any]:
+    del total, tuners, criterion  # no --criterion here (TableSpec.criteria is False)
     return run_pice_table(table, base, out, factory, on_trial=on_trial, on_progress=on_progress)
 
 

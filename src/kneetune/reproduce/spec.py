@@ -16,7 +16,7 @@ OnTrial = Callable[[str, dict[str, Any]], None] | None
 class RunTable(Protocol):
     def __call__(self, table: str, base: ExperimentConfig, out: Path, factory: SimulatorFactory, *, total: int,
                  on_trial: OnTrial = None, on_progress: ProgressReport | None = None,
-                 tuners: tuple[str, ...] | None = None) -> dict[str, Any]: ...
+                 tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -27,10 +27,12 @@ class TableSpec:
     """The table's name (``kneetune reproduce NAME``)."""
     paper: str
     """The paper it comes from (``fpi``, ``dhdp``, ``pice``)."""
-    check: Callable[[str, ExperimentConfig, Path, str, tuple[str, ...] | None], int]
-    """Before any work: every row's directory and inputs (ValueError naming the bad one); the trials in all."""
-    finished: Callable[[str, ExperimentConfig, Path, tuple[str, ...] | None], int]
-    """Trials finished in the table's directory, counted on disk."""
+    check: Callable[..., int]
+    """``check(table, base, out, what, tuners[, criterion=])``, before any work: every row's directory and
+    inputs (ValueError naming the bad one); the trials in all."""
+    finished: Callable[..., int]
+    """``finished(table, base, out, tuners[, criterion=])``: trials finished in the table's directory,
+    counted on disk."""
     run: RunTable
     """Run (or resume) every row; writes ``<name>.md``, ``.json`` and ``.png``; returns the JSON document."""
     markdown: Callable[[dict[str, Any]], str]
@@ -39,3 +41,5 @@ class TableSpec:
     """The table's figure from its JSON document (None: the rows draw their own)."""
     by_tuner: bool = False
     """``--tuners`` selects rows (each row is one registered tuner's)."""
+    criteria: bool = False
+    """``--criterion`` replaces every row's success criterion (check, finished and run take ``criterion=``)."""

@@ -31,23 +31,33 @@ def get(table: str) -> TableSpec:
     return REGISTRY[table]
 
 
+def _criterion(criterion: str | None) -> dict[str, str]:
+    """The keyword that passes ``--criterion`` to a table that takes it (none for the table's own)."""
+    return {} if criterion is None else {"criterion": criterion}
+
+
 def check_table(table: str, base: ExperimentConfig, out_dir: str | Path, what: str = "output directory",
-                tuners: tuple[str, ...] | None = None) -> int:
+                tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> int:
     """Before any work: the table's files and every row's run directory and inputs; returns the
-    number of trials the table holds in all (``tuners``: only their rows, for by-tuner tables)."""
+    number of trials the table holds in all (``tuners``: only their rows, for by-tuner tables;
+    ``criterion``: every row's success criterion instead of the table's own, for tables that take one)."""
     spec = get(table)
     if tuners is not None and not spec.by_tuner:
         by_tuner = sorted({s.paper.upper() for s in REGISTRY.values() if s.by_tuner})
         raise ValueError(f"--tuners applies to the {', '.join(by_tuner)} tables, not to {table!r}")
+    if criterion is not None and not spec.criteria:
+        takes = sorted({s.paper.upper() for s in REGISTRY.values() if s.criteria})
+        raise ValueError(f"--criterion applies to the {', '.join(takes)} tables, not to {table!r} "
+                         "(its paper's own protocol)")
     out = Path(out_dir)
     check_output_dir(out, what, files=tuple(f"{table}.{ext}" for ext in ("md", "json", "png")))
-    return spec.check(table, base, out, what, tuners)
+    return spec.check(table, base, out, what, tuners, **_criterion(criterion))
 
 
 def table_finished(table: str, base: ExperimentConfig, out_dir: str | Path,
-                   tuners: tuple[str, ...] | None = None) -> int:
+                   tuners: tuple[str, ...] | None = None, criterion: str | None = None) -> int:
     """Trials of ``table`` finished in ``out_dir`` (every row, counted on disk)."""
-    return get(table).finished(table, base, Path(out_dir), tuners)
+    return get(table).finished(table, base, Path(out_dir), tuners, **_criterion(criterion))
 
 
 def run_table(
@@ -59,6 +69,7 @@ def run_table(
     on_trial: Callable[[str, dict[str, Any]], None] | None = None,
     on_progress: ProgressReport | None = None,
     tuners: tuple[str, ...] | None = None,
+    criterion: str | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) every row of ``table`` and write ``table.md``, ``table.json`` and ``table.png``.
 
@@ -68,9 +79,9 @@ def run_table(
     ``tuners``: only these tuners' rows (by-tuner tables; None: every row).
     """
     out = Path(out_dir)
-    total = check_table(table, base, out, tuners=tuners)
+    total = check_table(table, base, out, tuners=tuners, criterion=criterion)
     return get(table).run(table, base, out, factory, total=total, on_trial=on_trial, on_progress=on_progress,
-                          tuners=tuners)
+                          tuners=tuners, **_criterion(criterion))
 
 
 def markdown(doc: dict[str, Any]) -> str:

@@ -149,6 +149,9 @@ def _read_table(path: str | Path) -> pa.Table:
 def validate_table(table: pa.Table, where: str) -> DatasetInfo:
     """Check schema, units metadata, finiteness and plausible ranges; DatasetError naming the
     column and row of the first problem."""
+    record = trial_record_description(table)
+    if record is not None:
+        raise DatasetError(f"{where} is {record}")
     raw_meta = table.schema.metadata or {}
     meta: dict[str, Any] = {}
     for key in REQUIRED_METADATA:
@@ -279,3 +282,27 @@ def head(table: pa.Table, samples: int) -> pa.Table:
     """The rows of the first ``samples`` samples (all four phases), metadata kept."""
     mask = np.asarray(table.column("sample").to_numpy()) < samples
     return table.filter(pa.array(mask))
+
+
+#: the columns every trial record has (kneetune.experiment.results.record_table); the optional ones are not required
+RECORD_COLUMNS = (
+    "trial", "seed", "success", "tuning_cycles", "resets", "update", "cycle", "event", "inside",
+    *(f"{c}_{p}" for p in PHASE_NAMES for c in (
+        "peak_error_rad", "duration_error_frac", "x_peak", "x_duration", "inside", "reset", "u_K", "u_B",
+        "u_theta_e", "cost", "K", "B", "theta_e_rad")),
+)
+
+
+def trial_record_description(table: Any) -> str | None:
+    """What a Parquet table is if it is a trial record (``kneetune tune``'s ``trials/trial_NNNN.parquet``),
+    in words: ``"a trial record of kneetune tune (trial 0, seed 1234, 20 updates ...)"``; else None."""
+    names = set(table.column_names)
+    if not set(RECORD_COLUMNS) <= names or table.num_rows == 0:
+        return None
+    first = {c: table.column(c)[0].as_py() for c in ("trial", "seed", "success", "tuning_cycles")}
+    cycles = table.column("cycle")[table.num_rows - 1].as_py()
+    outcome = (f"success after {first['tuning_cycles']} cycles" if first["success"]
+               else f"no success in {cycles} cycles")
+    return (f"a trial record of kneetune tune (trial {first['trial']}, seed {first['seed']}, {table.num_rows} "
+            f"updates, {outcome}), not an offline dataset: read it with pyarrow or kneetune's results module; "
+            "datasets come from kneetune data collect")
