@@ -133,7 +133,7 @@ def test_ctrl_c_in_a_table_keeps_the_finished_trials_of_every_row_and_counts_the
 
 def test_reproduce_resumes_through_the_cli_after_ctrl_c(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """`kneetune reproduce` interrupted (Ctrl-C in the third trial), then the same command again."""
-    from kneetune.experiment import experiment
+    from kneetune.experiment import tune as experiment
 
     monkeypatch.setattr(tune_cli, "simulator_factory", lambda backend: fake_factory)
     run_one = experiment.run_one
