@@ -30,7 +30,15 @@ def test_time_offline_writes_its_section(tmp_path: Path) -> None:
     md = tmp_path / "B.md"
     write_offline_section(md, rows, "kneetune bench pice-offline --samples 20")
     text = md.read_text()
-    assert "<!-- bench:pice-offline -->" in text and "| synthetic | compiled | 20 |" in text
+    assert "<!-- bench:pice-offline -->" in text and "| synthetic | paper | compiled | 20 |" in text
+
+
+def test_time_offline_times_each_evaluation_on_the_same_data() -> None:
+    rows = time_offline(samples=20, repeats=1, python_baseline=False, evaluations=("paper", "regularised"))
+    assert [(r.source, r.evaluation) for r in rows] == [("synthetic", "paper"), ("synthetic", "regularised")]
+    assert all(len(r.converged) == 4 for r in rows)
+    with pytest.raises(ValueError, match="evaluation"):
+        time_offline(samples=20, repeats=1, evaluations=("lstd",))
 
 
 @pytest.mark.parametrize(("kw", "message"), [({"samples": 2}, "samples = 2"), ({"repeats": 0}, "repeats = 0")])

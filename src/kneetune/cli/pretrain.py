@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -18,7 +18,17 @@ from kneetune.cli.common import (
     user_errors,
 )
 from kneetune.sim.registry import BackendName
+from kneetune.tuners.pice import EvaluationName
 from kneetune.tuning.config import MAX_SEED
+
+
+def with_evaluation(base: Any, tuner: str, evaluation: str) -> Any:
+    """``base`` with the PICE table's ``evaluation`` set (ValueError for another tuner or value)."""
+    import dataclasses
+
+    if tuner != "pice":
+        raise ValueError(f"--evaluation applies to --tuner pice, not {tuner!r}")
+    return base.with_settings("pice", dataclasses.replace(base.settings("pice"), evaluation=evaluation))
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -37,6 +47,9 @@ def pretrain(
     height_m: HeightM = None,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
     config: Annotated[Path | None, typer.Option(help="experiment config TOML (protocol, bounds, tuner table)")] = None,
+    evaluation: Annotated[EvaluationName | None, typer.Option(
+        help="PICE policy evaluation: paper (eq. (21)) or regularised (least projected Bellman error, always "
+             "converges); default: the config's")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Train a tuner before any online cycle (PICE's Algorithm 1 on offline data, a prior, ...)."""
@@ -54,6 +67,8 @@ def pretrain(
             offered = [n for n in registry.names() if registry.get(n).pretrain is not None]
             raise ValueError(f"tuner {tuner!r} has no offline training; these do: {', '.join(offered) or 'none'}")
         base = load_config(config) if config else ExperimentConfig(tuner=tuner)
+        if evaluation is not None:
+            base = with_evaluation(base, tuner, evaluation)
         request = PretrainRequest(
             out=str(out), data_files=tuple(str(p) for p in data or ()), population=population, seed=seed,
             subject=subject, mass_kg=mass_kg, height_m=height_m, backend=backend, experiment=base,

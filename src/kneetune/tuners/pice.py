@@ -78,12 +78,14 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
+from kneetune.tuners import projected_lstd
 from kneetune.tuners.base import PerPhaseTuner, Tuner
+from kneetune.tuners.box_enumeration import box_qp_rows
 from kneetune.tuners.registry import BuildContext, PretrainRequest, TunerSpec
 
 Array = NDArray[np.float64]
@@ -94,6 +96,9 @@ N_Z = N_STATE + N_ACTION
 POLICY_FORMAT = "kneetune.pice.policy/1"
 INITIAL_POLICIES = ("random", "zero")
 STARTS = ("lstd", "previous")
+EvaluationName = Literal["paper", "regularised"]
+EVALUATIONS: tuple[str, ...] = get_args(EvaluationName)
+QP_SOLVERS = ("auto", "quadprog", "enumerate")
 
 
 # -- the value: all quadratic terms of (x, u) ----------------------------------------------------
@@ -178,13 +183,14 @@ def dykstra(r: Array, radius: float, *, tolerance: float = 1e-12, max_cycles: in
 
 
 # -- the policy: box-constrained QP (14) ---------------------------------------------------------
-def greedy_actions(h: Array, x: Array, lb: Array, ub: Array) -> tuple[Array, int]:
+def greedy_actions(h: Array, x: Array, lb: Array, ub: Array, solver: str = "quadprog") -> tuple[Array, int]:
     """``argmin_{lb <= u <= ub} u' H_uu u + 2 x' H_xu u`` for each row of ``x`` (PICE eq. (14));
     returns (actions (N, 3), number of QPs solved).
 
     Where the unconstrained minimiser lies in the box it is the solution; elsewhere
-    qpsolvers' quadprog solves the QP.  ``H_uu`` is PSD on E, possibly singular: a
-    ridge of 1e-9 (relative to its trace, at least 1e-12) makes the QP strictly convex.
+    qpsolvers' quadprog solves the QP (``solver = "enumerate"``: all rows at once by
+    :func:`kneetune.tuners.box_enumeration.box_qp_rows`).  ``H_uu`` is PSD on E, possibly
+    singular: a ridge of 1e-9 (relative to its trace, at least 1e-12) makes the QP strictly convex.
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
     huu = 0.5 * (h[N_STATE:, N_STATE:] + h[N_STATE:, N_STATE:].T)
@@ -195,6 +201,10 @@ def greedy_actions(h: Array, x: Array, lb: Array, ub: Array) -> tuple[Array, int
     u = -np.linalg.solve(huu, lin.T).T
     outside = np.any((u < lb - 1e-12) | (u > ub + 1e-12), axis=1)
     solved = 0
+    if outside.any() and solver == "enumerate":
+        rows = np.flatnonzero(outside)
+        u[rows] = box_qp_rows(huu, lin[rows], lb, ub)
+        return np.asarray(u, dtype=float), len(rows)
     if outside.any():
         from qpsolvers import Problem, solve_problem
 
@@ -209,7 +219,7 @@ def greedy_actions(h: Array, x: Array, lb: Array, ub: Array) -> tuple[Array, int
     return np.asarray(u, dtype=float), solved
 
 
-def next_pairs(h: Array, x_next: Array, lb: Array, ub: Array) -> tuple[Array, Array, int]:
+def next_pairs(h: Array, x_next: Array, lb: Array, ub: Array, solver: str = "quadprog") -> tuple[Array, Array, int]:
     """Algorithm 1 steps 2-3: the target policy's next actions ``u'_n = pi^i(x'_n)`` and the
     importance ratios (20) of the pairs ``s'_n = (x'_n, u'_n)``; returns (u', ratios, QPs solved).
 
@@ -219,7 +229,7 @@ def next_pairs(h: Array, x_next: Array, lb: Array, ub: Array) -> tuple[Array, Ar
     Gaussian behaviour the ratio of its own recorded next action would be 0 almost surely,
     and its expectation is exactly the evaluation at the target's action).
     """
-    u_next, solved = greedy_actions(h, x_next, lb, ub)
+    u_next, solved = greedy_actions(h, x_next, lb, ub, solver)
     return u_next, np.ones(len(u_next)), solved
 
 
@@ -295,9 +305,16 @@ def _iterate21() -> Any:
     return fn
 
 
-def evaluate_policy(a: Array, b: Array, r_prev: Array, cfg: PICEConfig, kernel: Any = None) -> Evaluation:
+def evaluate_policy(a: Array, b: Array, r_prev: Array, cfg: PICEConfig, kernel: Any = None,
+                    gram: Array | None = None) -> Evaluation:
     """Solve the variational inequality (18) for ``r`` in E by the iteration (21)
-    (``kernel``: the compiled :func:`iterate21` by default; the benchmark passes the Python one)."""
+    (``kernel``: the compiled :func:`iterate21` by default; the benchmark passes the Python one);
+    with ``cfg.evaluation = "regularised"``, the least projected Bellman error over E instead
+    (:func:`least_error_evaluation`, which needs the samples' Gram matrix ``gram``)."""
+    if cfg.evaluation == "regularised":
+        if gram is None:
+            raise ValueError("the regularised PICE evaluation needs the samples' Gram matrix")
+        return least_error_evaluation(a, b, gram, r_prev, cfg)
     radius = cfg.ball_radius
     if cfg.evaluation_start == "lstd":
         # the solution of A r = b nearest r_prev (directions A does not determine keep r_prev)
@@ -313,6 +330,27 @@ def evaluate_policy(a: Array, b: Array, r_prev: Array, cfg: PICEConfig, kernel: 
                               *BASIS.arrays())
     return Evaluation(np.asarray(out, dtype=float), min(int(steps), cfg.inner_iterations),
                       int(steps) <= cfg.inner_iterations)
+
+
+def least_error_evaluation(a: Array, b: Array, gram: Array, r_prev: Array, cfg: PICEConfig) -> Evaluation:
+    """``argmin_{r in E} 1/2 ||A r - b||^2_M + lam/2 ||r - r_0||^2`` (:mod:`projected_lstd`):
+    ``M`` the inverse of the Gram matrix ``gram`` (ridge ``metric_ridge`` of its mean
+    eigenvalue), ``lam = regularisation * ||A' M A||_2``, ``r_0 = svec(diag(R_s, R_a))`` the
+    stage cost's own quadratic form; by ADMM from ``r_prev``, which converges for any A."""
+    metric = projected_lstd.mspbe_metric(gram, cfg.metric_ridge)
+    am_a = a.T @ metric @ a
+    lam = cfg.regularisation * max(float(np.linalg.norm(am_a, 2)), 1e-300)
+    r_0 = BASIS.vector(np.diag([*cfg.r_s, *cfg.r_a]))
+    q_mat, q_vec = projected_lstd.objective(a, b, metric, lam, r_0)
+    radius = cfg.ball_radius
+    sol = projected_lstd.solve(q_mat, q_vec, r_prev, lambda r: project_ball(project_psd(r), radius), radius,
+                               BASIS.arrays(), tolerance=cfg.admm_tolerance, max_iterations=cfg.admm_iterations)
+    return Evaluation(sol.r, sol.iterations, sol.converged)
+
+
+def gram_matrix(phi: Array) -> Array:
+    """``C = Phi' Phi / (N + 1)``, the samples' Gram matrix (the normalisation of eq. (19))."""
+    return np.asarray(phi.T @ phi / (len(phi) + 1), dtype=float)
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -345,6 +383,33 @@ class PICEConfig:
     weights, projected onto E) or ``previous`` (the previous weights)."""
     lstd_rcond: float = 1e-6
     """Relative singular-value cut of that least-squares start (smaller ones keep r_prev)."""
+    evaluation: str = "paper"
+    """Policy evaluation: ``paper`` (the variational inequality (18) by the iteration (21)) or
+    ``regularised`` (the least projected Bellman error over E, a strongly convex problem solved
+    by ADMM, which converges whatever the samples; :mod:`kneetune.tuners.projected_lstd`)."""
+    regularisation: float = 0.03
+    """``regularised`` evaluation: weight of the ridge ``||r - svec(diag(R_s, R_a))||^2``
+    relative to the largest curvature of the projected Bellman error."""
+    metric_ridge: float = 1e-6
+    """``regularised`` evaluation: ridge added to the Gram matrix (relative to its mean
+    eigenvalue) before it is inverted into the error's metric."""
+    admm_iterations: int = 5000
+    """``regularised`` evaluation: largest number of ADMM iterations per policy evaluation."""
+    admm_tolerance: float = 1e-9
+    """``regularised`` evaluation: stop ADMM once its primal plus dual residual is at most this
+    (relative to ||r||, at least 1)."""
+    qp_solver: str = "auto"
+    """Solver of the policy improvement's box QPs (14): ``quadprog`` (through qpsolvers, one call
+    per state outside the unconstrained solution), ``enumerate`` (all 27 active sets of the 3
+    actions at once, :mod:`kneetune.tuners.box_enumeration`; the same minimisers), ``auto``:
+    quadprog with the paper's evaluation (today's results), enumerate with the regularised one."""
+
+    @property
+    def improvement_solver(self) -> str:
+        """``qp_solver`` with ``auto`` resolved."""
+        if self.qp_solver != "auto":
+            return self.qp_solver
+        return "quadprog" if self.evaluation == "paper" else "enumerate"
     peak_scale_deg: float = 8.0
     """Feature scaling of the peak error (Section IV-C): x_1 = error / 8 deg."""
     duration_scale: float = 0.24
@@ -382,18 +447,22 @@ class PICEConfig:
         if not 0.0 < self.discount < 1.0:
             raise ValueError(f"PICE discount = {self.discount} must be in (0, 1)")
         for name in ("ball_radius", "offline_tolerance", "step0", "inner_tolerance", "peak_scale_deg",
-                     "duration_scale", "early_stop_cost"):
+                     "duration_scale", "early_stop_cost", "regularisation", "metric_ridge", "admm_tolerance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"PICE {name} = {v} must be > 0")
         if not (math.isfinite(self.lstd_rcond) and 0 < self.lstd_rcond < 1):
             raise ValueError(f"PICE lstd_rcond = {self.lstd_rcond} must be in (0, 1)")
-        for name in ("offline_max_iterations", "batch_size", "inner_iterations"):
+        for name in ("offline_max_iterations", "batch_size", "inner_iterations", "admm_iterations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 1_000_000:
                 raise ValueError(f"PICE {name} = {v!r} must be an integer in [1, 1000000]")
         if self.batch_size < 3:
             raise ValueError(f"PICE batch_size = {self.batch_size} must be >= 3 (the slope test needs 3 samples)")
+        if self.evaluation not in EVALUATIONS:
+            raise ValueError(f"PICE evaluation {self.evaluation!r} is not one of {', '.join(EVALUATIONS)}")
+        if self.qp_solver not in QP_SOLVERS:
+            raise ValueError(f"PICE qp_solver {self.qp_solver!r} is not one of {', '.join(QP_SOLVERS)}")
         if self.evaluation_start not in STARTS:
             raise ValueError(f"PICE evaluation_start {self.evaluation_start!r} is not one of {', '.join(STARTS)}")
         if self.initial_policy not in INITIAL_POLICIES:
@@ -411,7 +480,8 @@ class PICEConfig:
 
     def label(self) -> str:
         start = "pretrained" if self.policy_file else self.initial_policy
-        return f"pice-{start}" + ("" if self.online_training else "-offline-only")
+        evaluation = "" if self.evaluation == "paper" else f"-{self.evaluation}"
+        return f"pice-{start}{evaluation}" + ("" if self.online_training else "-offline-only")
 
     def stage_cost(self, x: Array, u: Array) -> Array:
         """g(x, u) of eq. (5) for rows of x (N, 2) and u (N, 3), in the paper's units."""
@@ -452,15 +522,17 @@ def offline_pice(
         raise ValueError(f"offline PICE needs equally many (x, u, g, x') samples, got {len(x)}, {len(u)}, {n}, "
                          f"{len(x_next)}")
     phi = BASIS.features(x, u)
+    gram = gram_matrix(phi)
     r, _ = dykstra(BASIS.vector(h0), cfg.ball_radius)
     changes: list[float] = []
     inner = 0
     converged = False
     for _ in range(cfg.offline_max_iterations):
         h = BASIS.matrix(r)
-        u_next, ratio, _ = next_pairs(h, x_next, lb, ub)  # steps 2-3: u'_n = pi^i(x'_n), eq. (20)
+        # steps 2-3: u'_n = pi^i(x'_n), eq. (20)
+        u_next, ratio, _ = next_pairs(h, x_next, lb, ub, cfg.improvement_solver)
         a, b = sample_equation(phi, BASIS.features(x_next, u_next), g, ratio, cfg.discount)
-        ev = evaluate_policy(a, b, r, cfg, kernel)  # step 4: eq. (21)
+        ev = evaluate_policy(a, b, r, cfg, kernel, gram)  # step 4: eq. (21)
         inner += ev.iterations
         changes.append(float(np.linalg.norm(ev.r - r)))
         r = ev.r  # step 5: the greedy policy of this Q is pi^(i+1)
@@ -530,7 +602,7 @@ class PICELearner:
 
     def greedy(self, x_paper: Array) -> Array:
         lb, ub = self.units.bounds()
-        u, solved = greedy_actions(self.h, x_paper, lb, ub)
+        u, solved = greedy_actions(self.h, x_paper, lb, ub, self.config.improvement_solver)
         self.qp_solves += solved
         return u
 
@@ -578,12 +650,12 @@ class PICELearner:
         cfg = self.config
         x, u, xn = np.array(self._x), np.array(self._u), np.array(self._xn)
         lb, ub = self.units.bounds()
-        u_next, ratio, solved = next_pairs(self.h, xn, lb, ub)  # u'_n = pi^i(x'_n), eq. (20)
+        u_next, ratio, solved = next_pairs(self.h, xn, lb, ub, self.config.improvement_solver)  # eq. (20)
         self.qp_solves += solved
-        a, b = sample_equation(BASIS.features(x, u), BASIS.features(xn, u_next), np.array(self._g), ratio,
-                               cfg.discount)
+        phi = BASIS.features(x, u)
+        a, b = sample_equation(phi, BASIS.features(xn, u_next), np.array(self._g), ratio, cfg.discount)
         r = BASIS.vector(self.h)
-        ev = evaluate_policy(a, b, r, cfg)
+        ev = evaluate_policy(a, b, r, cfg, gram=gram_matrix(phi))
         self.last_r_change = float(np.linalg.norm(ev.r - r))
         self.inner_iterations += ev.iterations
         self.h = BASIS.matrix(ev.r)
@@ -768,7 +840,7 @@ def train_offline(data: Any, cfg: PICEConfig, seed: int, kernel: Any = None) -> 
 def pretrain(config: PICEConfig, request: PretrainRequest) -> dict[str, Any]:
     """``kneetune pretrain --tuner pice --data FILE...``: Algorithm 1 per phase on the datasets'
     samples; writes the policy file; returns ``{samples, iterations, converged,
-    r_change_final, wall_s}``."""
+    r_change_final, phases_converged, evaluation, wall_s}``."""
     from kneetune.report.atomic import write_text_atomic
     from kneetune.tuning.dataset import read_datasets
 
@@ -783,10 +855,14 @@ def pretrain(config: PICEConfig, request: PretrainRequest) -> dict[str, Any]:
         "iterations": int(max(r.iterations for r in results)),
         "converged": bool(all(r.converged for r in results)),
         "r_change_final": float(max(r.r_changes[-1] for r in results)),
+        "phases_converged": int(sum(r.converged for r in results)),
+        "evaluation": config.evaluation,
         "wall_s": wall,
     }
     doc = policy_document(config, [r.h for r in results], {
         "source": "offline",
+        "evaluation": {"evaluation": config.evaluation, "regularisation": config.regularisation,
+                       "qp_solver": config.improvement_solver},
         "data": data.describe(),
         "seed": request.seed,
         "summary": summary,

@@ -14,7 +14,10 @@ phases on
 
 Each row is the best of ``repeats`` trainings (numba's compilation happens
 in a warm-up training first), with the policy iterations, the converged
-phases and the steps of eq. (21).
+phases and the steps of eq. (21), for each policy evaluation asked for
+(``paper``: eq. (21); ``regularised``: the least projected Bellman error by ADMM, with its
+own QP solver, :class:`~kneetune.tuners.pice.PICEConfig`; the Python-kernel baseline
+is the paper's).
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ class OfflineTiming:
     best_s: float  #: best wall time of one four-phase training [s]
     iterations: tuple[int, ...]  #: policy iterations per phase
     converged: tuple[bool, ...]  #: ||r^(i) - r^(i-1)|| <= epsilon_a per phase
-    inner_steps: int  #: steps of eq. (21), all phases
+    inner_steps: int  #: steps of eq. (21) (regularised: ADMM iterations), all phases
+    evaluation: str = "paper"  #: the policy evaluation (``pice.evaluation``)
 
 
 def synthetic_samples(samples: int, seed: int) -> list[tuple[Any, Any, Any, Any]]:
@@ -80,6 +84,7 @@ def _train(phases: list[tuple[Any, Any, Any, Any]], cfg: PICEConfig, seed: int,
 
 def _row(source: str, kernel_name: str, phases: list[tuple[Any, Any, Any, Any]], cfg: PICEConfig, seed: int,
          kernel: Any, repeats: int) -> OfflineTiming:
+    _train(phases, cfg, seed, kernel)  # warm-up: numba compiles (or loads its cache)
     best = float("inf")
     res: list[pice.OfflineResult] = []
     for _ in range(repeats):
@@ -87,21 +92,21 @@ def _row(source: str, kernel_name: str, phases: list[tuple[Any, Any, Any, Any]],
         best = min(best, t)
     return OfflineTiming(source, kernel_name, min(len(p[2]) for p in phases), best,
                          tuple(r.iterations for r in res), tuple(r.converged for r in res),
-                         sum(r.inner_iterations for r in res))
+                         sum(r.inner_iterations for r in res), cfg.evaluation)
 
 
 def time_offline(samples: int = 135, repeats: int = 3, seed: int = 0,
-                 data_files: Sequence[str | Path] = (), python_baseline: bool = True) -> list[OfflineTiming]:
-    """Time Algorithm 1 on ``samples`` samples per phase (module docstring)."""
+                 data_files: Sequence[str | Path] = (), python_baseline: bool = True,
+                 evaluations: Sequence[str] = ("paper",)) -> list[OfflineTiming]:
+    """Time Algorithm 1 on ``samples`` samples per phase with each of ``evaluations`` (module docstring)."""
     if isinstance(repeats, bool) or not isinstance(repeats, int) or not 1 <= repeats <= 100:
         raise ValueError(f"repeats = {repeats!r} must be an integer in [1, 100]")
-    cfg = PICEConfig()
+    if not evaluations:
+        raise ValueError("give at least one evaluation (paper, regularised)")
+    configs = [PICEConfig(evaluation=e) for e in dict.fromkeys(evaluations)]
     compiled = pice._iterate21()
     synthetic = synthetic_samples(samples, seed)
-    _train(synthetic, cfg, seed, compiled)  # warm-up: numba compiles (or loads its cache)
-    rows = [_row("synthetic", "compiled", synthetic, cfg, seed, compiled, repeats)]
-    if python_baseline:
-        rows.append(_row("synthetic", "python", synthetic, cfg, seed, pice.iterate21, repeats))
+    datasets: list[tuple[str, list[tuple[Any, Any, Any, Any]]]] = []
     if data_files:
         from kneetune.tuning.dataset import read_datasets
 
@@ -109,9 +114,15 @@ def time_offline(samples: int = 135, repeats: int = 3, seed: int = 0,
             data = read_datasets([f])
             phases = []
             for m in range(4):
-                x, u, g, xn = pice.offline_samples(data.phase(m), m, cfg)
+                x, u, g, xn = pice.offline_samples(data.phase(m), m, configs[0])
                 phases.append((x[:samples], u[:samples], g[:samples], xn[:samples]))
-            rows.append(_row(str(f), "compiled", phases, cfg, seed, compiled, repeats))
+            datasets.append((str(f), phases))
+    rows = []
+    for cfg in configs:
+        rows.append(_row("synthetic", "compiled", synthetic, cfg, seed, compiled, repeats))
+        if python_baseline and cfg.evaluation == "paper":
+            rows.append(_row("synthetic", "python", synthetic, cfg, seed, pice.iterate21, repeats))
+        rows += [_row(name, "compiled", phases, cfg, seed, compiled, repeats) for name, phases in datasets]
     return rows
 
 
@@ -124,12 +135,12 @@ def offline_section(rows: list[OfflineTiming], command: str) -> str:
         "at most 100 iterations; eq. (21) at most 200 steps per evaluation), best of the repeats. "
         "Target: 135 samples in at most 0.5 s (the paper: 10 s).",
         "",
-        "| data | kernel of eq. (21) | samples per phase | best wall [s] | policy iterations per phase "
-        "| phases converged | steps of (21) |",
-        "|---|---|---|---|---|---|---|",
+        "| data | evaluation | kernel | samples per phase | best wall [s] | policy iterations per phase "
+        "| phases converged | inner steps ((21) or ADMM) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r.source} | {r.kernel} | {r.samples_per_phase} | {r.best_s:.3f} | "
+        lines.append(f"| {r.source} | {r.evaluation} | {r.kernel} | {r.samples_per_phase} | {r.best_s:.3f} | "
                      f"{', '.join(map(str, r.iterations))} | {sum(r.converged)}/4 | {r.inner_steps} |")
     return "\n".join(lines) + "\n"
 
