@@ -80,9 +80,10 @@ def test_adaptive_factor_follows_the_error() -> None:
     assert fixed.factor == 1.0
 
 
-def test_actor_update_is_gradient_descent_on_half_q_squared() -> None:
+@pytest.mark.parametrize("activation", ["bipolar", "tanh"])
+def test_actor_update_is_gradient_descent_on_half_q_squared(activation: str) -> None:
     rng = np.random.default_rng(0)
-    cfg = DHDPConfig(critic_steps=0, actor_steps=1, actor_lr=1e-6)
+    cfg = DHDPConfig(critic_steps=0, actor_steps=1, actor_lr=1e-6, activation=activation)
     lr = DHDPLearner(cfg, rng)
     s = np.array([0.3, -0.4])
 
@@ -115,3 +116,28 @@ def test_dhdp_config_validation() -> None:
         DHDPConfig(action_factor_min=0.0)
     with pytest.raises(ValueError, match="action_factor_up"):
         DHDPConfig(action_factor_up=0.5)
+
+
+def test_activation_readings_are_the_two_sigmoids() -> None:
+    s = np.array([0.3, -0.4])
+    for activation, a in (("bipolar", 0.5), ("tanh", 1.0)):
+        lr = DHDPLearner(DHDPConfig(activation=activation), np.random.default_rng(1))
+        u, phi_a = lr.actor(s)
+        np.testing.assert_allclose(phi_a, np.tanh(a * lr.Wa1 @ s))
+        np.testing.assert_allclose(u, np.tanh(a * lr.Wa2 @ phi_a))
+    with pytest.raises(ValueError, match="activation"):
+        DHDPConfig(activation="relu")
+
+
+def test_paper_state_units_scale_what_the_networks_see() -> None:
+    """``state_units = "paper"``: the learner's networks see the scaled state times its factor
+    (degrees and seconds); the same weights on the unscaled input give the other reading."""
+    factor = np.array([11.5, 0.22])
+    cfg = DHDPConfig(state_units="paper", exploration_sd=0.0)
+    lr = DHDPLearner(cfg, np.random.default_rng(2), state_factor=factor)
+    ref = DHDPLearner(DHDPConfig(exploration_sd=0.0), np.random.default_rng(2))
+    x = np.array([0.2, -0.1])
+    np.testing.assert_allclose(lr.act(x, np.random.default_rng(0)), ref.actor(x * factor)[0])
+    assert not np.allclose(lr.act(x, np.random.default_rng(0)), ref.act(x, np.random.default_rng(0)))
+    with pytest.raises(ValueError, match="state_units"):
+        DHDPConfig(state_units="si")

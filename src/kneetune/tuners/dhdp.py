@@ -56,6 +56,11 @@ def bipolar(v: Array) -> Array:
     return np.tanh(0.5 * v)
 
 
+#: activation -> (input scale a of phi = tanh(a v), so that phi' = a (1 - phi^2))
+ACTIVATIONS = {"bipolar": 0.5, "tanh": 1.0}
+STATE_UNITS = ("scaled", "paper")
+
+
 @dataclass(frozen=True)
 class DHDPConfig:
     """Settings of one dHDP learner (dHDP paper, Section IV-B)."""
@@ -96,6 +101,14 @@ class DHDPConfig:
     the actor network weights) as initial controller parameter settings"); None: random."""
     policy_critic: bool = False
     """With ``policy_file``: also start from its critic weights (the paper keeps only the actor)."""
+    state_units: str = "scaled"
+    """What the networks see as the state: ``scaled`` (the protocol's error / safety bound, the
+    authors' programs) or ``paper`` (eq. (5)'s printed units: peak error in degrees, duration
+    error in seconds of the target's gait cycle); the stage cost is the problem's either way."""
+    activation: str = "bipolar"
+    """Hidden and output units: ``bipolar`` (``tanh(v / 2)``, whose derivative ``(1 - phi^2) / 2``
+    is the factor printed in eqs. (16) and (20)) or ``tanh`` (``tanh(v)``, the paper's words
+    "hyperbolic tangent", with its own derivative ``1 - phi^2``): the paper's two readings."""
 
     def __post_init__(self) -> None:
         for name in ("critic_hidden", "actor_hidden"):
@@ -113,6 +126,10 @@ class DHDPConfig:
         check_number("dHDP action_factor_up", self.action_factor_up, 1.0, 100.0)
         check_number("dHDP action_factor_down", self.action_factor_down, 0.0, 1.0, low_open=True)
         check_flag("dHDP policy_critic", self.policy_critic)
+        if self.state_units not in STATE_UNITS:
+            raise ValueError(f"dHDP state_units {self.state_units!r} is not one of {', '.join(STATE_UNITS)}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"dHDP activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
         if self.policy_file is not None and (not isinstance(self.policy_file, str) or not self.policy_file.strip()):
             raise ValueError(f"dHDP policy_file = {self.policy_file!r} must be a file name")
 
@@ -120,7 +137,8 @@ class DHDPConfig:
 class DHDPLearner:
     """One phase's dHDP actor-critic."""
 
-    def __init__(self, config: DHDPConfig, rng: np.random.Generator, *, n_state: int = 2, n_action: int = 3) -> None:
+    def __init__(self, config: DHDPConfig, rng: np.random.Generator, *, n_state: int = 2, n_action: int = 3,
+                 state_factor: Array | None = None) -> None:
         self.config = config
         self.n_state, self.n_action = n_state, n_action
         w = config.init_weight
@@ -134,21 +152,28 @@ class DHDPLearner:
         self._acted_factor = 1.0  #: the factor of the last action returned by act
         self.last_critic_error = math.nan
         self.last_actor_error = math.nan
+        self._a = ACTIVATIONS[config.activation]  #: phi(v) = tanh(a v), phi' = a (1 - phi^2)
+        #: the networks' state = the protocol's scaled state times this (None: as given)
+        self._state_factor = None if state_factor is None else np.asarray(state_factor, dtype=float)
+
+    def _input(self, state: Array) -> Array:
+        s = np.asarray(state, dtype=float)
+        return s if self._state_factor is None else np.asarray(s * self._state_factor, dtype=float)
 
     # -- networks ----------------------------------------------------------
     def actor(self, s: Array) -> tuple[Array, Array]:
         """``(u, phi_a)`` of eq. (17)."""
-        phi_a = bipolar(self.Wa1 @ s)
-        return bipolar(self.Wa2 @ phi_a), phi_a
+        phi_a = np.tanh(self._a * (self.Wa1 @ s))
+        return np.tanh(self._a * (self.Wa2 @ phi_a)), phi_a
 
     def critic(self, s: Array, u: Array) -> tuple[float, Array, Array]:
         """``(Q, phi_c, z)`` of eq. (13)."""
         z = np.concatenate([s, u])
-        phi_c = bipolar(self.Wc1 @ z)
+        phi_c = np.tanh(self._a * (self.Wc1 @ z))
         return float(self.Wc2 @ phi_c), phi_c, z
 
     def act(self, state: Array, rng: np.random.Generator) -> Array:
-        u, _ = self.actor(np.asarray(state, dtype=float))
+        u, _ = self.actor(self._input(state))
         if self.config.exploration_sd > 0:
             u = u + self.config.exploration_sd * rng.standard_normal(self.n_action)
         self._acted_factor = self.factor
@@ -171,12 +196,13 @@ class DHDPLearner:
     # -- learning ----------------------------------------------------------
     def observe(self, state: Array, action: Array, cost: float, next_state: Array) -> None:
         cfg = self.config
-        s_prev = np.asarray(state, dtype=float)
+        s_prev = self._input(state)
         # the critic sees actions in the actor's units (before the factor f)
         u_prev = np.asarray(action, dtype=float) / self._acted_factor
-        s = np.asarray(next_state, dtype=float)
+        s = self._input(next_state)
         if cfg.adaptive_action:
-            if float(s @ s) < float(s_prev @ s_prev):
+            x, x_prev = np.asarray(next_state, dtype=float), np.asarray(state, dtype=float)  # scaled
+            if float(x @ x) < float(x_prev @ x_prev):
                 self._factor = min(1.0, self._factor * cfg.action_factor_up)
             else:
                 self._factor = max(cfg.action_factor_min, self._factor * cfg.action_factor_down)
@@ -187,7 +213,7 @@ class DHDPLearner:
             q_prev, _, _ = self.critic(s_prev, u_prev)
             e_c = g * q - (q_prev - cost)  # dHDP eq. (14)
             # dHDP eq. (16)
-            d_hidden = self.Wc2 * 0.5 * (1.0 - phi_c**2)
+            d_hidden = self.Wc2 * self._a * (1.0 - phi_c**2)
             dWc2 = -cfg.critic_lr * g * e_c * phi_c
             dWc1 = -cfg.critic_lr * g * e_c * np.outer(d_hidden, z)
             self.Wc2 = self.Wc2 + dWc2  # eq. (15)
@@ -198,10 +224,10 @@ class DHDPLearner:
             q, phi_c, _ = self.critic(s, u)
             e_a = q  # dHDP eq. (18)
             wcu = self.Wc1[:, self.n_state :]
-            dq_du = (self.Wc2 * 0.5 * (1.0 - phi_c**2)) @ wcu  # [W_c2 (1 - phi_c^2)/2 W_cu]
-            back = dq_du * 0.5 * (1.0 - u**2)  # through the output bipolar sigmoid
+            dq_du = (self.Wc2 * self._a * (1.0 - phi_c**2)) @ wcu  # [W_c2 (1 - phi_c^2)/2 W_cu]
+            back = dq_du * self._a * (1.0 - u**2)  # through the output unit
             dWa2 = -cfg.actor_lr * e_a * np.outer(back, phi_a)  # dHDP eq. (20)
-            dWa1 = -cfg.actor_lr * e_a * np.outer((self.Wa2.T @ back) * 0.5 * (1.0 - phi_a**2), s)
+            dWa1 = -cfg.actor_lr * e_a * np.outer((self.Wa2.T @ back) * self._a * (1.0 - phi_a**2), s)
             self.Wa2 = self.Wa2 + dWa2  # eq. (19)
             self.Wa1 = self.Wa1 + dWa1
             self.last_actor_error = e_a
@@ -242,7 +268,13 @@ def build(config: DHDPConfig, ctx: BuildContext) -> PerPhaseTuner:
     """Four dHDP actor-critics (one per phase), each from its own initialisation stream;
     with ``policy_file``, started from its trained weights."""
     rngs = [np.random.default_rng(s) for s in ctx.rng.bit_generator.seed_seq.spawn(4)]  # type: ignore[attr-defined]
-    learners = [DHDPLearner(config, rngs[m]) for m in range(4)]
+    factors: list[Array | None] = [None] * 4
+    if config.state_units == "paper":
+        problem = ctx.problem
+        scale = problem.state_scale()  # (4, 2): rad, fraction of duration_divisor()
+        seconds = problem.duration_divisor()
+        factors = [np.array([math.degrees(scale[m, 0]), scale[m, 1] * seconds[m]]) for m in range(4)]
+    learners = [DHDPLearner(config, rngs[m], state_factor=factors[m]) for m in range(4)]
     if config.policy_file:
         key = f"dhdp-policy:{config.policy_file}"
         if key not in ctx.cache:
