@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-
 PHASES = ("STF", "STE", "SWF", "SWE")
 PARAMS = (("K", "K_{}"), ("B", "B_{}"), ("theta_e", "theta_e_rad_{}"))
 
