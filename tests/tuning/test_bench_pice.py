@@ -28,8 +28,9 @@ def test_time_offline_writes_its_section(tmp_path: Path) -> None:
     r = rows[0]
     assert r.best_s > 0 and len(r.iterations) == 4 and all(1 <= i <= 100 for i in r.iterations)
     md = tmp_path / "B.md"
-    write_offline_section(md, rows, "kneetune bench pice-offline --samples 20")
+    write_offline_section(md, rows, "kneetune bench pice-offline --samples 20", (1.25, 3.5))
     text = md.read_text()
+    assert "load average (1 min) at the start / end: 1.2 / 3.5" in text
     assert "<!-- bench:pice-offline -->" in text and "| synthetic | paper | compiled | 20 |" in text
 
 

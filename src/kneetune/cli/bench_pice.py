@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -45,10 +46,11 @@ def bench_pice_offline(
         for e in evaluations:
             if e not in EVALUATIONS:
                 raise ValueError(f"--evaluation {e!r} is not one of {', '.join(EVALUATIONS)}")
+        load_start = os.getloadavg()[0]
         rows = time_offline(samples=samples, repeats=repeats, seed=seed, data_files=files, evaluations=evaluations)
         extra = "".join(f" --evaluation {e}" for e in evaluations) + "".join(f" --data {f}" for f in files)
         write_offline_section(out, rows, f"kneetune bench pice-offline --samples {samples} --repeats {repeats}"
-                                         f"{extra}")
+                                         f"{extra}", (load_start, os.getloadavg()[0]))
     if json_out:
         print_json({"rows": [asdict(r) for r in rows]})
         return

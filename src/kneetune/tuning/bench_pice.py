@@ -126,11 +126,15 @@ def time_offline(samples: int = 135, repeats: int = 3, seed: int = 0,
     return rows
 
 
-def offline_section(rows: list[OfflineTiming], command: str) -> str:
+def offline_section(rows: list[OfflineTiming], command: str,
+                    load: tuple[float, float] | None = None) -> str:
+    """The BENCHMARKS.md section; ``load``: the 1-minute load average at the start and end."""
     lines = [
         "## PICE offline training (Algorithm 1)",
         "",
-        section_preamble(command),
+        section_preamble(command)
+        + ("" if load is None else f"- load average (1 min) at the start / end: {load[0]:.1f} / {load[1]:.1f} "
+           "(timings under load are not comparable across runs; the rows of one run are)\n"),
         "One training = Algorithm 1 on the four phases (policy iteration until ||r(i) - r(i-1)|| <= 1e-4, "
         "at most 100 iterations; eq. (21) at most 200 steps per evaluation), best of the repeats. "
         "Target: 135 samples in at most 0.5 s (the paper: 10 s).",
@@ -145,5 +149,6 @@ def offline_section(rows: list[OfflineTiming], command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_offline_section(path: str | Path, rows: list[OfflineTiming], command: str) -> Path:
-    return update_section(path, "pice-offline", offline_section(rows, command))
+def write_offline_section(path: str | Path, rows: list[OfflineTiming], command: str,
+                          load: tuple[float, float] | None = None) -> Path:
+    return update_section(path, "pice-offline", offline_section(rows, command, load))
