@@ -146,8 +146,10 @@ def test_pretrain_and_deploy(dataset: Path, tmp_path: Path) -> None:
     spec = get("pice")
     assert spec.pretrain is not None
     summary = spec.pretrain(PICEConfig(), PretrainRequest(out=str(policy), data_files=(str(dataset),)))
-    assert set(summary) == {"samples", "iterations", "converged", "r_change_final", "wall_s"}
+    assert set(summary) == {"samples", "iterations", "converged", "r_change_final", "phases_converged",
+                            "evaluation", "wall_s"}
     assert summary["samples"] == 40 and summary["iterations"] >= 1
+    assert summary["phases_converged"] == 4 if summary["converged"] else summary["phases_converged"] < 4
     doc = json.loads(policy.read_text())
     assert doc["source"] == "offline" and len(doc["training"]) == 4
     cfg = CFG.with_settings("pice", PICEConfig(policy_file=str(policy), online_training=False))
@@ -166,7 +168,18 @@ def test_cli_pretrain_json_and_tune_policy(dataset: Path, tmp_path: Path, monkey
     res = CliRunner().invoke(app, ["pretrain", "--tuner", "pice", "--data", str(dataset), "--out", str(policy),
                                    "--json"])
     assert res.exit_code == 0, res.output
-    assert set(json.loads(res.stdout)) == {"samples", "iterations", "converged", "r_change_final", "wall_s"}
+    assert set(json.loads(res.stdout)) == {"samples", "iterations", "converged", "r_change_final",
+                                           "phases_converged", "evaluation", "wall_s"}
+    assert json.loads(res.stdout)["evaluation"] == "paper"
+    reg = tmp_path / "reg.json"
+    res = CliRunner().invoke(app, ["pretrain", "--tuner", "pice", "--data", str(dataset), "--out", str(reg),
+                                   "--evaluation", "regularised", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["evaluation"] == "regularised"
+    assert json.loads(reg.read_text())["evaluation"]["evaluation"] == "regularised"
+    res = CliRunner().invoke(app, ["pretrain", "--tuner", "pice", "--data", str(dataset), "--out", str(reg),
+                                   "--evaluation", "lstd"])
+    assert res.exit_code == 2 and "lstd" in res.output
     monkeypatch.setattr(tune_cli, "simulator_factory", lambda backend: partial(fake_factory))
     res = CliRunner().invoke(app, ["tune", "--tuner", "pice", "--policy", str(policy), "--trials", "1",
                                    "--max-cycles", "60", "--out", str(tmp_path / "t"), "--json"])
