@@ -262,6 +262,8 @@ BY_OPTION: dict[str, Any] = {
         st.sampled_from(["nan-encoder@", "nan-encoder@soon", "nan-encoder@-1", "nan-encoder@nan", "bogus@1",
                          "@1", "frozen-encoder@inf"]),
     ).map(lambda s: Case(("--inject", s))),
+    "--evaluation": lambda path: TEXT.filter(lambda s: s not in ("paper", "regularised"))
+    .map(lambda s: Case(("--evaluation", s))),
     "--source": lambda path: _source(),
     "--q0": lambda path: _q0(),
     "--speed-scale": lambda path: st.one_of(
