@@ -386,7 +386,8 @@ class PICEConfig:
     evaluation: str = "paper"
     """Policy evaluation: ``paper`` (the variational inequality (18) by the iteration (21)) or
     ``regularised`` (the least projected Bellman error over E, a strongly convex problem solved
-    by ADMM, which converges whatever the samples; :mod:`kneetune.tuners.projected_lstd`)."""
+    by ADMM, which converges whatever the samples; :mod:`kneetune.tuners.projected_lstd`; its
+    ridge biases the policies, docs/pice.md "The regularised evaluation: measured")."""
     regularisation: float = 0.03
     """``regularised`` evaluation: weight of the ridge ``||r - svec(diag(R_s, R_a))||^2``
     relative to the largest curvature of the projected Bellman error."""
