@@ -9,8 +9,13 @@ STAMP_RL := $(VENV)/.installed-rl
 VENV_OSL := .venv-osl
 PY_OSL := $(VENV_OSL)/bin/python
 STAMP_OSL := $(VENV_OSL)/.installed
+# MyoSuite's OSL model and controller: myosuite 3.0.0 pins gymnasium < 1.3 and its viewer rich < 15, .venv has
+# gymnasium 1.4 and rich 15: its own environment, with OSMesa from Debian for off-screen rendering
+VENV_MYO := .venv-myosuite
+PY_MYO := $(VENV_MYO)/bin/python
+STAMP_MYO := $(VENV_MYO)/.installed
 
-.PHONY: demo test test-all bench lint typecheck clean osl rl
+.PHONY: demo test test-all bench lint typecheck clean osl rl myosuite
 
 $(STAMP): requirements.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,16 +39,29 @@ $(STAMP_OSL): requirements-osl.lock pyproject.toml
 
 osl: $(STAMP_OSL)
 
+$(STAMP_MYO): requirements-myosuite.lock pyproject.toml
+	test -e /usr/lib/x86_64-linux-gnu/libOSMesa.so.8 || test -e /usr/lib/aarch64-linux-gnu/libOSMesa.so.8 || \
+		{ apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q libosmesa6; }
+	test -x $(PY_MYO) || $(PYTHON) -m venv $(VENV_MYO)
+	$(PY_MYO) -m pip install -q --upgrade pip==25.3
+	$(PY_MYO) -m pip install -q -r requirements-myosuite.lock
+	$(PY_MYO) -m pip install -q --no-deps -e .
+	touch $(STAMP_MYO)
+
+myosuite: $(STAMP_MYO)
+
 demo: $(STAMP)
 	$(PY) -m kneetune.cli.main demo
 
-test: $(STAMP) $(STAMP_RL) $(STAMP_OSL)
+test: $(STAMP) $(STAMP_RL) $(STAMP_OSL) $(STAMP_MYO)
 	$(PY) -m pytest -q
 	$(PY_OSL) -m pytest -q tests/hardware
+	$(PY_MYO) -m pytest -q tests/myosuite
 
-test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL)
+test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL) $(STAMP_MYO)
 	$(PY) -m pytest -q -m ""
 	$(PY_OSL) -m pytest -q -m "" tests/hardware
+	$(PY_MYO) -m pytest -q -m "" tests/myosuite
 
 bench: $(STAMP)
 	$(PY) -m kneetune.cli.main bench all --out BENCHMARKS.md
@@ -53,4 +71,4 @@ lint: $(STAMP)
 	$(PY) -m mypy
 
 clean:
-	rm -rf $(VENV) $(VENV_OSL) build *.egg-info src/*.egg-info
+	rm -rf $(VENV) $(VENV_OSL) $(VENV_MYO) build *.egg-info src/*.egg-info
