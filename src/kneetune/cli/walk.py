@@ -66,6 +66,11 @@ def walk(
         typer.Option("--export-osim", help="Directory for the .osim model and the .mot motion (needs the opensim "
                      "extra).", show_default=False),
     ] = None,
+    render: Annotated[
+        Path | None,
+        typer.Option(help="Save a strip of frames of one cycle of the 3-D model to this PNG, rendered off screen "
+                          "(the myosuite backends).", show_default=False),
+    ] = None,
 ) -> None:
     """Walk the subject and report per-phase features of each gait cycle."""
     from kneetune.cli.progress import progress_bar, show_progress
@@ -76,8 +81,19 @@ def walk(
     from kneetune.sim.variability import HumanVariability, draw_variation
     from kneetune.subjects import make_subject
 
+    if render is not None:
+        from kneetune.sim.myosuite_render import use_offscreen_gl
+
+        use_offscreen_gl()  # before MuJoCo is first imported
     with user_errors():
-        subj = make_subject(subject, mass_kg=mass_kg, height_m=height_m)
+        if backend.startswith("myosuite"):  # MyoSuite's model walks its own subject
+            from kneetune.sim.myosuite_sim import myosuite_subject
+
+            subj = myosuite_subject(backend)
+        else:
+            subj = make_subject(subject, mass_kg=mass_kg, height_m=height_m)
+            if render is not None:
+                raise ValueError(f"--render needs a myosuite backend, not {backend!r}")
         imp = subj.nominal_impedance if impedance is None else load_impedance_toml(impedance)
         subj.impedance_range.validate(imp)
         spec = HumanVariability().scaled(variability)
@@ -85,6 +101,7 @@ def walk(
         # outputs and engines are checked before any simulation
         require_backend(backend)
         output_file(plot, "--plot")
+        output_file(render, "--render")
         if export_osim is not None:
             require("opensim", extra="opensim", needed_for="--export-osim")
             from kneetune.sim.opensim_export import export_file_names
@@ -111,6 +128,11 @@ def walk(
         with user_errors():
             plot_knee_profiles(plot, curves, title=f"{subj.name} on {backend}, {mode.value}",  # type: ignore[arg-type]
                                styles={"target (nominal impedance)": "k--"})
+    if render is not None:
+        from kneetune.sim.myosuite_render import render_walk
+
+        with user_errors():
+            render_walk(sim, imp, render)
     if export_osim is not None:
         from kneetune.sim.opensim_export import export_osim as _export
 

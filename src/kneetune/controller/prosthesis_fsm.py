@@ -269,13 +269,18 @@ class OslImpedanceController:
         self._pending = _gains(impedance)
 
     def update(
-        self, knee_rad: float, knee_rate: float, ankle_rad: float, ankle_rate: float, load_n: float
+        self, knee_rad: float, knee_rate: float, ankle_rad: float, ankle_rate: float, load_n: float,
+        *, transition_ankle_rad: float | None = None,
     ) -> tuple[float, float]:
-        """(knee, ankle) torque commands [N m] for this tick's sensor readings."""
+        """(knee, ankle) torque commands [N m] for this tick's sensor readings.
+
+        ``transition_ankle_rad``: the ankle angle the transition rule reads, where it is not the
+        joint's own (a test stand that replays a recorded gait to the FSM)."""
         if self._pending is not None:
             self._knee, self._pending = self._pending, None
         p = self._phase
-        leave = self.rule.leaves(p, knee_rad, knee_rate, ankle_rad, load_n)
+        rule_ankle = ankle_rad if transition_ankle_rad is None else transition_ankle_rad
+        leave = self.rule.leaves(p, knee_rad, knee_rate, rule_ankle, load_n)
         if leave:
             p = (p + 1) % 4
             self._phase = p

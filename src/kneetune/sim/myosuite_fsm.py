@@ -209,18 +209,17 @@ def sample_gait_trace(*, cycles: int = 4, cycle_s: float = 1.06) -> SensorTrace:
     The file has the OSL knee and ankle angles but neither a time base nor a load: the rates are
     central differences at ``cycle_s`` per cycle (the duration estimated in
     :mod:`kneetune.sim.myosuite_model`), and the load is derived from the prosthetic foot's height
-    below the pelvis (``r_foot_relative_Z``): 0 below the 60th percentile of that distance, rising
-    linearly to 1.2 body weights at its 95th.  The trace starts
+    below the pelvis (:func:`~kneetune.sim.myosuite_model.derived_load_fraction`).  The trace starts
     where the file does, in early swing (MyoSuite's own phase labels: rows 0-47 ``e_swing``)."""
     if cycles < 1 or not 0.2 <= cycle_s <= 5.0:
         raise ValueError(f"cycles = {cycles} must be >= 1 and cycle_s = {cycle_s} in [0.2, 5] s")
+    from kneetune.sim.myosuite_model import derived_load_fraction
+
     rows = read_sample_gait_cycle()
     knee = np.tile(rows["osl_knee_angle_r"], cycles)
     ankle = np.tile(rows["osl_ankle_angle_r"], cycles)
     dt = cycle_s / len(rows["osl_knee_angle_r"])
-    below = -np.tile(rows["r_foot_relative_Z"], cycles)
-    lo, hi = np.percentile(below, [60.0, 95.0])
-    load = 1.2 * MYOSUITE_GRAVITY * MYOSUITE_OSL_MASS_KG * np.clip((below - lo) / (hi - lo), 0.0, 1.0)
+    load = MYOSUITE_GRAVITY * MYOSUITE_OSL_MASS_KG * np.tile(derived_load_fraction(rows), cycles)
     return SensorTrace("myosuite sample gait cycle", knee, np.gradient(knee, dt), ankle, np.gradient(ankle, dt),
                        load, MYOSUITE_OSL_MASS_KG, initial_phase=Phase.SWF)
 

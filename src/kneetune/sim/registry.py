@@ -10,10 +10,16 @@ from kneetune.sim.results import EpisodeStart
 from kneetune.sim.runner import LoopChoice, WalkingSimulator
 from kneetune.subjects.model import Subject
 
-BackendName = Literal["mujoco", "opensim"]
+BackendName = Literal["mujoco", "opensim", "myosuite", "myosuite-bench"]
 BACKENDS: tuple[str, ...] = get_args(BackendName)
 #: the Python package each backend needs, and the extra of pyproject.toml that brings it (None: base install)
-BACKEND_PACKAGES: dict[str, tuple[str, str | None]] = {"mujoco": ("mujoco", None), "opensim": ("opensim", "opensim")}
+BACKEND_PACKAGES: dict[str, tuple[str, str | None]] = {
+    "mujoco": ("mujoco", None), "opensim": ("opensim", "opensim"),
+    # MyoSuite's OSL model, in its own control loop (kneetune.sim.myosuite_sim)
+    "myosuite": ("myosuite", "myosuite"), "myosuite-bench": ("myosuite", "myosuite"),
+}
+#: backends that are whole simulators with their own loop, not a Physics for the shared one
+OWN_LOOP_BACKENDS: tuple[str, ...] = ("myosuite", "myosuite-bench")
 DEFAULT_BACKEND = "mujoco"
 
 
@@ -22,6 +28,8 @@ def make_physics(backend: str, subject: Subject) -> Physics:
     if backend not in BACKEND_PACKAGES:
         raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     module, extra = BACKEND_PACKAGES[backend]
+    if backend in OWN_LOOP_BACKENDS:
+        raise ValueError(f"the {backend} backend runs its own control loop: use make_simulator")
     import_optional(module, extra=extra, needed_for=f"the {backend} backend")
     if backend == "opensim":
         from kneetune.sim.opensim_backend import OpenSimPhysics
@@ -41,7 +49,13 @@ def make_simulator(
     loop: LoopChoice = "auto",
 ) -> WalkingSimulator:
     """A walking simulator of ``subject`` on ``backend`` ("mujoco" or "opensim");
-    ``start``, ``measure_intact`` and ``loop``: see :class:`WalkingSimulator`."""
+    ``start``, ``measure_intact`` and ``loop``: see :class:`WalkingSimulator`.  The myosuite
+    backends walk their own model and subject (:mod:`kneetune.sim.myosuite_sim`)."""
+    if backend in OWN_LOOP_BACKENDS:
+        require_backend(backend)
+        from kneetune.sim.myosuite_sim import make_myosuite_simulator
+
+        return make_myosuite_simulator(backend, subject, start=start)  # type: ignore[return-value]
     return WalkingSimulator(subject, make_physics(backend, subject), start=start, measure_intact=measure_intact,
                             loop=loop)
 
