@@ -22,7 +22,6 @@ from kneetune.impedance import Impedance  # noqa: E402
 from kneetune.sim import myosuite_model as mm  # noqa: E402
 from kneetune.sim.myosuite_backend import MyoOslWalker  # noqa: E402
 from kneetune.sim.myosuite_sim import MyoSuiteSimulator  # noqa: E402
-from kneetune.sim.results import EvaluationMode  # noqa: E402
 
 
 def _digest(folder: Path) -> str:
@@ -123,3 +122,11 @@ def test_newton_tunes_the_knee_on_the_stand(tmp_path: Path) -> None:
     summary = json.loads(out.stdout)
     assert summary["success_rate"] == 1.0, summary
     assert math.isfinite(summary["tuning_cycles_mean"]) and summary["tuning_cycles_mean"] <= 40
+    # the benchmark section reads the same run
+    from kneetune.bench.myosuite import format_section, read_tune_run
+
+    row = read_tune_run(tmp_path / "run")
+    assert (row.trials, row.success_rate, row.within_target, row.max_cycles) == (1, 1.0, 1.0, 40)
+    assert row.cycles_mean == summary["tuning_cycles_mean"]
+    text = format_section("kneetune bench myosuite", [], [row])
+    assert "| newton | myosuite-bench | myosuite-bench | 1 | 100 % | 100 % |" in text
