@@ -226,6 +226,8 @@ BY_OPTION: dict[str, Any] = {
     "--plot": lambda path: st.one_of(_output_file("--plot", ".png"), st.just(Case(("--plot", "fig.jpg"))))
     if path == ("tune",) else _output_file("--plot", ".png"),  # (walk --plot writes a PNG under any name)
     "--out": lambda path: _out(path),
+    "--render": lambda path: _output_file("--render", ".png"),
+    "--run": lambda path: st.sampled_from([Case(("--run", "missing-run")), Case(("--run", "empty"), dirs=("empty",))]),
     "--runs-dir": lambda path: _output_dir("--runs-dir", path),
     "--config": lambda path: _file_cases("--config", "c.toml", CONFIGS),
     "--target": lambda path: _file_cases("--target", "t.toml", TARGETS),
