@@ -25,6 +25,7 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("motion", "track"),
     ("bench", "walk"),
     ("bench", "engines"),
+    ("bench", "myosuite"),
     ("bench", "qp"),
     ("bench", "all"),
     ("tune",),
