@@ -146,8 +146,8 @@ class MyoOslWalker:
                       float(self.model.actuator_gear[self.index.ankle_motor, 0]))
         self._ctrlrange = (self.model.actuator_ctrlrange[self.index.knee_motor].copy(),
                            self.model.actuator_ctrlrange[self.index.ankle_motor].copy())
-        self._touch = (int(self.model.sensor("r_osl_foot").adr[0]), int(self.model.sensor("l_foot").adr[0]),
-                       int(self.model.sensor("l_toes").adr[0]))
+        #: the intact foot's touch sensors (heel and toes)
+        self._touch = (int(self.model.sensor("l_foot").adr[0]), int(self.model.sensor("l_toes").adr[0]))
         self._intact_knee_qpos = int(self.model.jnt_qposadr[self.model.joint("knee_angle_l").id])
 
     def _bench_load(self, t_s: float) -> float:
@@ -230,7 +230,7 @@ class MyoOslWalker:
         driven_g = driven[:n_g]
         muscles = ix.muscles
         sd = d.sensordata
-        t_r, t_l1, t_l2 = self._touch
+        t_l1, t_l2 = self._touch
         hs = 0
         last_hs = d.time
         fell, reason = False, None
@@ -293,7 +293,6 @@ class MyoOslWalker:
                 on_step(d)
             mj.mj_step(m, d)
         wall = time.perf_counter() - wall0
-        del t_r
         trace = OslTrace(np.array(rows, dtype=float).reshape(-1, len(TRACE_FIELDS)))
         cycles_out = []
         if captured is None and len(rows) > 2:
