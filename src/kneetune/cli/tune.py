@@ -31,7 +31,7 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
-from kneetune.sim.registry import BackendName
+from kneetune.sim.registry import BackendName, EngineName
 from kneetune.tuners import registry
 from kneetune.tuning.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS, ExperimentConfig
 from kneetune.tuning.protocol import ProtocolConfig
@@ -154,7 +154,7 @@ def tune(
     mass_kg: MassKg = None,
     height_m: HeightM = None,
     backend: Annotated[
-        BackendName | None, typer.Option(help=_cfg_default("Physics engine", _DEFAULT.backend), show_default=False)
+        EngineName | None, typer.Option(help=_cfg_default("Physics engine", _DEFAULT.backend), show_default=False)
     ] = None,
     trials: Annotated[
         int | None,

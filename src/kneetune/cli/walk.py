@@ -19,7 +19,7 @@ from kneetune.cli.common import (
     print_json,
     user_errors,
 )
-from kneetune.sim.registry import BackendName
+from kneetune.sim.registry import EngineName
 from kneetune.sim.results import EpisodeStart, EvaluationMode
 
 BENCH_OUT_HELP = "Benchmarks file to update (its other sections are kept)."
@@ -35,7 +35,7 @@ def walk(
     subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
     mass_kg: MassKg = None,
     height_m: HeightM = None,
-    backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
+    backend: Annotated[EngineName, typer.Option(help="Physics engine.")] = "mujoco",
     cycles: Annotated[
         int, typer.Option(min=1, max=100_000, help="Gait cycles to measure (the simulator's limit).")
     ] = 1,

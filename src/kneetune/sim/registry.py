@@ -10,16 +10,15 @@ from kneetune.sim.results import EpisodeStart
 from kneetune.sim.runner import LoopChoice, WalkingSimulator
 from kneetune.subjects.model import Subject
 
-BackendName = Literal["mujoco", "opensim", "myosuite", "myosuite-bench"]
+BackendName = Literal["mujoco", "opensim"]
 BACKENDS: tuple[str, ...] = get_args(BackendName)
 #: the Python package each backend needs, and the extra of pyproject.toml that brings it (None: base install)
-BACKEND_PACKAGES: dict[str, tuple[str, str | None]] = {
-    "mujoco": ("mujoco", None), "opensim": ("opensim", "opensim"),
-    # MyoSuite's OSL model, in its own control loop (kneetune.sim.myosuite_sim)
-    "myosuite": ("myosuite", "myosuite"), "myosuite-bench": ("myosuite", "myosuite"),
-}
-#: backends that are whole simulators with their own loop, not a Physics for the shared one
-OWN_LOOP_BACKENDS: tuple[str, ...] = ("myosuite", "myosuite-bench")
+BACKEND_PACKAGES: dict[str, tuple[str, str | None]] = {"mujoco": ("mujoco", None), "opensim": ("opensim", "opensim")}
+#: engines that are whole simulators with their own loop and subject (MyoSuite's OSL model,
+#: kneetune.sim.myosuite_sim), not a Physics for the shared loop: ``walk`` and ``tune`` take them
+EngineName = Literal["mujoco", "opensim", "myosuite", "myosuite-bench"]
+OWN_LOOP_ENGINES: dict[str, tuple[str, str]] = {"myosuite": ("myosuite", "myosuite"),
+                                                 "myosuite-bench": ("myosuite", "myosuite")}
 DEFAULT_BACKEND = "mujoco"
 
 
@@ -28,8 +27,6 @@ def make_physics(backend: str, subject: Subject) -> Physics:
     if backend not in BACKEND_PACKAGES:
         raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     module, extra = BACKEND_PACKAGES[backend]
-    if backend in OWN_LOOP_BACKENDS:
-        raise ValueError(f"the {backend} backend runs its own control loop: use make_simulator")
     import_optional(module, extra=extra, needed_for=f"the {backend} backend")
     if backend == "opensim":
         from kneetune.sim.opensim_backend import OpenSimPhysics
@@ -49,9 +46,9 @@ def make_simulator(
     loop: LoopChoice = "auto",
 ) -> WalkingSimulator:
     """A walking simulator of ``subject`` on ``backend`` ("mujoco" or "opensim");
-    ``start``, ``measure_intact`` and ``loop``: see :class:`WalkingSimulator`.  The myosuite
-    backends walk their own model and subject (:mod:`kneetune.sim.myosuite_sim`)."""
-    if backend in OWN_LOOP_BACKENDS:
+    ``start``, ``measure_intact`` and ``loop``: see :class:`WalkingSimulator`.  The engines of
+    :data:`OWN_LOOP_ENGINES` walk their own model and subject (``subject`` is not used)."""
+    if backend in OWN_LOOP_ENGINES:
         require_backend(backend)
         from kneetune.sim.myosuite_sim import make_myosuite_simulator
 
@@ -68,6 +65,9 @@ def backend_available(backend: str) -> bool:
 def require_backend(backend: str) -> None:
     """Before any work: ValueError for an unknown backend, :class:`~kneetune.extras.MissingExtraError`
     naming the extra for one that is not installed."""
+    if backend in OWN_LOOP_ENGINES:
+        require(OWN_LOOP_ENGINES[backend][0], extra=OWN_LOOP_ENGINES[backend][1], needed_for=f"the {backend} engine")
+        return
     if backend not in BACKEND_PACKAGES:
         raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     module, extra = BACKEND_PACKAGES[backend]
