@@ -8,14 +8,14 @@ from kneetune.cli.common import SubjectName
 from kneetune.cli.motion import ControllerName
 from kneetune.kneeankle import rlc
 from kneetune.kneeankle.solvers import LIBRARY_OPTIONS, SOLVER_EXTRAS, SOLVERS
-from kneetune.sim.registry import BACKEND_PACKAGES, BACKENDS
+from kneetune.sim.registry import BACKEND_PACKAGES, BACKENDS, ENGINES, OWN_LOOP_ENGINES
 from kneetune.subjects import SUBJECT_NAMES
 
 
 def test_cli_literals_match_the_library() -> None:
     assert typing.get_args(SubjectName) == tuple(SUBJECT_NAMES)
     assert typing.get_args(ControllerName) == typing.get_args(rlc.ControllerName)
-    assert set(BACKENDS) == set(BACKEND_PACKAGES)
+    assert set(ENGINES) == set(BACKEND_PACKAGES) == set(BACKENDS) | set(OWN_LOOP_ENGINES)
 
 
 def test_every_solver_has_an_install_source() -> None:

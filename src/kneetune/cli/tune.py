@@ -32,7 +32,7 @@ from kneetune.cli.common import (
     user_errors,
 )
 from kneetune.experiment.config import MAX_SEED, MAX_TRIALS, MAX_WORKERS, ExperimentConfig
-from kneetune.sim.registry import BackendName
+from kneetune.sim.registry import BackendName, EngineName
 from kneetune.task.protocol import ProtocolConfig
 from kneetune.tuners import registry
 
@@ -194,7 +194,7 @@ def tune(
     mass_kg: MassKg = None,
     height_m: HeightM = None,
     backend: Annotated[
-        BackendName | None, typer.Option(help=_cfg_default("Physics engine", _DEFAULT.backend), show_default=False)
+        EngineName | None, typer.Option(help=_cfg_default("Physics engine", _DEFAULT.backend), show_default=False)
     ] = None,
     trials: Annotated[
         int | None,
