@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from importlib import resources
 from typing import Any
 
 import numpy as np
@@ -213,7 +212,7 @@ def sample_gait_trace(*, cycles: int = 4, cycle_s: float = 1.06) -> SensorTrace:
     where the file does, in early swing (MyoSuite's own phase labels: rows 0-47 ``e_swing``)."""
     if cycles < 1 or not 0.2 <= cycle_s <= 5.0:
         raise ValueError(f"cycles = {cycles} must be >= 1 and cycle_s = {cycle_s} in [0.2, 5] s")
-    from kneetune.sim.myosuite_model import derived_load_fraction
+    from kneetune.sim.myosuite_model import derived_load_fraction, read_sample_gait_cycle
 
     rows = read_sample_gait_cycle()
     knee = np.tile(rows["osl_knee_angle_r"], cycles)
@@ -222,16 +221,6 @@ def sample_gait_trace(*, cycles: int = 4, cycle_s: float = 1.06) -> SensorTrace:
     load = MYOSUITE_GRAVITY * MYOSUITE_OSL_MASS_KG * np.tile(derived_load_fraction(rows), cycles)
     return SensorTrace("myosuite sample gait cycle", knee, np.gradient(knee, dt), ankle, np.gradient(ankle, dt),
                        load, MYOSUITE_OSL_MASS_KG, initial_phase=Phase.SWF)
-
-
-def read_sample_gait_cycle() -> dict[str, NDArray[np.float64]]:
-    """Columns of MyoSuite's ``sample_gait_cycle.csv``, read from the installed package."""
-    import_optional("myosuite", extra="myosuite", needed_for="MyoSuite's sample gait cycle")
-    path = resources.files("myosuite").joinpath("envs/myo/assets/leg/sample_gait_cycle.csv")
-    with path.open() as f:
-        header = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
-    return {name: data[:, i].copy() for i, name in enumerate(header)}
 
 
 def walker_trace(subject_name: str = "tutorial", cycles: int = 6) -> SensorTrace:

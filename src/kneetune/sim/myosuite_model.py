@@ -133,8 +133,6 @@ def heel_strike_row(cols: dict[str, NDArray[np.float64]]) -> int:
 def sample_gait(harmonics: int = 8, period_s: float = SAMPLE_CYCLE_S, *, sagittal_only: bool = False) -> RecordedGait:
     """MyoSuite's sample gait cycle of its OSL model as a :class:`RecordedGait`; ``sagittal_only``: the hips'
     adduction and rotation held at their means (flexion, knee and ankle as recorded)."""
-    from kneetune.sim.myosuite_fsm import read_sample_gait_cycle
-
     cols = read_sample_gait_cycle()
     n = len(cols[GAIT_COLUMNS[0]])
     coef = np.array([np.fft.rfft(cols[c])[: harmonics + 1] / n for c in GAIT_COLUMNS])
@@ -147,6 +145,16 @@ def sample_gait(harmonics: int = 8, period_s: float = SAMPLE_CYCLE_S, *, sagitta
     return RecordedGait(GAIT_COLUMNS, coef, period_s, row / n, speed, float(cols["osl_knee_angle_r"][row]),
                         float(cols["osl_ankle_angle_r"][row]), np.roll(derived_load_fraction(cols), -row),
                         np.roll(cols["osl_ankle_angle_r"], -row))
+
+
+def read_sample_gait_cycle() -> dict[str, NDArray[np.float64]]:
+    """Columns of MyoSuite's ``sample_gait_cycle.csv``, read from the installed package."""
+    import_optional("myosuite", extra="myosuite", needed_for="MyoSuite's sample gait cycle")
+    path = resources.files("myosuite").joinpath("envs/myo/assets/leg/sample_gait_cycle.csv")
+    with path.open() as f:
+        header = f.readline().strip().split(",")
+        data = np.loadtxt(f, delimiter=",", ndmin=2)
+    return {name: data[:, i].copy() for i, name in enumerate(header)}
 
 
 def derived_load_fraction(cols: dict[str, NDArray[np.float64]]) -> NDArray[np.float64]:
