@@ -36,7 +36,8 @@ BAD_TORQUE = 9  #: a controller computed a non-finite torque (the Python loop ra
 I_TICK, I_STAGE, I_STEP, I_HS, I_INTACT, I_PREV_R, I_PREV_L, I_NROWS = 0, 1, 2, 3, 4, 5, 6, 7
 I_PHASE, I_TRANS = 8, 10  #: two entries each: prosthetic (right), intact (left)
 I_PENDING, I_NSTEPS, I_BAD = 12, 13, 14
-N_ISTATE = 15
+I_ANKLE = 15  #: two entries: the ankle FSMs' phases (footed walker)
+N_ISTATE = 17
 # -- float state (fst) --
 F_SMOOTH, F_TORQUE, F_NEXT = 0, 2, 4  #: two entries each
 F_LAST_HS, F_FORCE = 6, 7  #: F_FORCE: right, left
@@ -47,11 +48,15 @@ N_OBS = 9
 # -- float parameters (par) --
 P_DT, P_PERIOD, P_DT_PHYS, P_STANCE_MIN, P_SWING_MIN, P_RATE, P_FORCE_ON, P_FORCE_OFF = range(8)
 P_FALL, P_TIMEOUT, P_MAX_TORQUE = 8, 9, 10
-N_PAR = 11
+#: the ankle FSMs' thresholds (two entries each: right, left; kneetune.sim.ankle) and torque bound
+P_A_PUSH, P_A_LOAD_ON, P_A_LOAD_OFF, P_A_SW_KNEE, P_A_SW_RATE, P_A_FORCE_ON = 11, 13, 15, 17, 19, 21
+P_A_MAX = 23
+N_PAR = 24
 # -- integer parameters (ipar) --
 Q_N_MAX, Q_COMPLETE, Q_NEED_INTACT, Q_CAPTURE, Q_SCHEDULE, Q_HISTORY, Q_BADQACC = range(7)
 Q_IQ, Q_IV, Q_TOUCH = 7, 12, 14  #: 5 qpos, 2 qvel, 2 sensordata addresses
-N_IPAR = 16
+Q_ANKLE, Q_AQ, Q_AV = 16, 17, 19  #: footed walker (0/1); ankle qpos, qvel addresses (right, left)
+N_IPAR = 21
 
 ROW_WIDTH = 16
 
@@ -124,8 +129,32 @@ def _update_py(k: int, t: float, knee: float, rate: float, own: float, other: fl
     return True
 
 
+def _ankle_py(k: int, ankle: float, rate: float, force: float, knee: float, knee_rate: float,
+              gains: Any, ist: Any, par: Any) -> float:
+    """``kneetune.sim.ankle.AnkleFsm.update`` of ankle ``k`` (0: right, 1: left); the torque
+    (non-finite when it is: the caller reports it).  Its gains are ``gains[2 + k]``."""
+    p = ist[I_ANKLE + k]
+    if p == 0:
+        leave = ankle > par[P_A_PUSH + k] and force > par[P_A_LOAD_ON + k]
+    elif p == 1:
+        leave = force < par[P_A_LOAD_OFF + k]
+    elif p == 2:
+        leave = knee > par[P_A_SW_KNEE + k] or knee_rate < par[P_A_SW_RATE + k]
+    else:
+        leave = force > par[P_A_FORCE_ON + k]
+    if leave:
+        p = (p + 1) % 4
+        ist[I_ANKLE + k] = p
+    torque = -(gains[2 + k, p, 0] * (ankle - gains[2 + k, p, 2]) + gains[2 + k, p, 1] * rate)
+    if not math.isfinite(torque):
+        return torque
+    m = par[P_A_MAX]
+    return m if torque > m else (-m if torque < -m else torque)
+
+
 #: bound by :func:`build` to the compiled helpers (``loop`` calls them by these names)
 update: Callable[..., bool] = _update_py
+ankle_update: Callable[..., float] = _ankle_py
 call_step: Any = None
 
 
@@ -221,9 +250,20 @@ def loop(fn: int, model: int, data: int, qpos: Any, qvel: Any, ctrl: Any, sensor
                 ist[I_TICK] = i
                 ist[I_STAGE] = 2
                 return NEED_REFERENCE
-        # stage 2: hold the knee torques over the tick's physics steps
+        # stage 2: hold the knee (and ankle) torques over the tick's physics steps
         n = ist[I_NSTEPS]
         step = ist[I_STEP]
+        if ipar[Q_ANKLE] != 0:
+            for k in range(2):
+                tau = ankle_update(k, qpos[ipar[Q_AQ + k]], qvel[ipar[Q_AV + k]], fst[F_FORCE + k],
+                                   obs[O_KNEE_R] if k == 0 else obs[O_KNEE_L],
+                                   obs[O_RATE_R] if k == 0 else obs[O_RATE_L], gains, ist, par)
+                if not math.isfinite(tau):
+                    ist[I_TICK] = i
+                    ist[I_STAGE] = 2
+                    ist[I_BAD] = 2 + k
+                    return BAD_TORQUE
+                ctrl[4 + k] = tau
         ctrl[2] = fst[F_TORQUE]
         ctrl[3] = fst[F_TORQUE + 1]
         fr = 0.0
@@ -259,11 +299,12 @@ def loop(fn: int, model: int, data: int, qpos: Any, qvel: Any, ctrl: Any, sensor
 
 def build(cache: bool) -> Callable[..., int]:
     """:func:`loop` compiled by numba (raises what numba raises: the caller falls back)."""
-    global update, call_step
+    global update, ankle_update, call_step
     from numba import njit
     from numba.extending import intrinsic
 
     call_step = intrinsic(_call_step_typer)
     update = njit(inline="always")(_update_py)
+    ankle_update = njit(inline="always")(_ankle_py)
     compiled: Callable[..., int] = njit(SIGNATURE, nogil=True, cache=cache)(loop)
     return compiled

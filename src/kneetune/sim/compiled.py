@@ -215,7 +215,7 @@ def supports(physics: object) -> bool:
     """Whether ``physics`` is a backend the compiled loop can step (MuJoCo)."""
     from kneetune.sim.mujoco_backend import MujocoPhysics
 
-    return isinstance(physics, MujocoPhysics)
+    return isinstance(physics, MujocoPhysics) and getattr(physics, "compiled_loop", True)
 
 
 def available_for(physics: object, *, warn: bool = True) -> bool:
@@ -305,7 +305,7 @@ def run_compiled(
     ipar[Q_IV:Q_IV + 2] = iv
     ipar[Q_TOUCH:Q_TOUCH + 2] = touch
 
-    gains = np.empty((2, 4, 3))
+    gains = np.zeros((4, 4, 3))  #: knees (right, left), then the footed walker's ankles
     for k, c in enumerate((ctrl_r, ctrl_l)):
         for ph in range(4):
             gains[k, ph] = c.phase_gains(ph)
@@ -324,6 +324,9 @@ def run_compiled(
     ist[I_PREV_R], ist[I_PREV_L] = prev
     fst[F_LAST_HS] = i0 * (1.0 / rate)
     fst[F_FORCE], fst[F_FORCE + 1] = physics.tick_force_n
+    ankles = getattr(physics, "kernel_ankles", None)
+    if ankles is not None:  # the footed walker (kneetune.sim.mujoco_foot)
+        ankles.fill_kernel(gains, ist, par, ipar)
     obs = np.empty(N_OBS)
     o = observation
     obs[:] = (o.knee_right_rad, o.knee_right_rate_rad_per_s, o.knee_left_rad, o.knee_left_rate_rad_per_s,
@@ -359,8 +362,12 @@ def run_compiled(
                 break
     finally:  # the physics object knows where its data is, whatever happened (a schedule may raise)
         physics.set_loop_state(int(ist[I_STEP]), (float(fst[F_FORCE]), float(fst[F_FORCE + 1])))
+        if ankles is not None:
+            ankles.take_kernel_state(ist)
     tick = int(ist[I_TICK])
     n_rows = int(ist[I_NROWS])
+    if code == BAD_TORQUE and int(ist[I_BAD]) >= 2:
+        raise ValueError(f"non-finite ankle torque at t = {tick * (1.0 / rate):.4f} s (ankle {int(ist[I_BAD]) - 2})")
     if code == BAD_TORQUE:
         k = int(ist[I_BAD])
         knee, rate_k = (obs[O_KNEE_R], obs[O_RATE_R]) if k == 0 else (obs[O_KNEE_L], obs[O_RATE_L])

@@ -54,6 +54,10 @@ def _leg(subject: Subject, side: str, y: float) -> str:
 
 def build_mjcf(subject: Subject) -> str:
     """The MJCF text of ``subject``'s walker."""
+    if subject.foot is not None:
+        from kneetune.sim.mjcf_foot import build_foot_mjcf
+
+        return build_foot_mjcf(subject)
     c = subject.contact
     servo = subject.hip_servo
     w = subject.hip_half_width_m

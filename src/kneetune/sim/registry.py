@@ -24,9 +24,15 @@ def make_physics(backend: str, subject: Subject) -> Physics:
     module, extra = BACKEND_PACKAGES[backend]
     import_optional(module, extra=extra, needed_for=f"the {backend} backend")
     if backend == "opensim":
+        if subject.foot is not None:
+            raise ValueError(f"the footed walker {subject.name!r} runs on mujoco only so far (docs/simulation.md)")
         from kneetune.sim.opensim_backend import OpenSimPhysics
 
         return OpenSimPhysics(subject)
+    if subject.foot is not None:
+        from kneetune.sim.mujoco_foot import MujocoFootPhysics
+
+        return MujocoFootPhysics(subject)
     from kneetune.sim.mujoco_backend import MujocoPhysics
 
     return MujocoPhysics(subject)

@@ -117,11 +117,8 @@ def _trace(rows: list[tuple[float, ...]] | NDArray[np.float64], subject: Subject
         return arr[:, offsets[name]]
 
     hip, knee, pelvis = col("hip_rad"), col("knee_rad"), col("pelvis_height_m")
-    # planar kinematics: the hips sit at the pelvis origin, the foot spheres at the shank ends
-    below_hip = (
-        subject.thigh.length_m * np.cos(hip) + subject.shank.length_m * np.cos(hip - knee)
-        + subject.contact.sphere_radius_m
-    )
+    # planar kinematics: the hips sit at the pelvis origin, the feet at the shank ends
+    below_hip = subject.feet_below_hip_m(hip, knee)
     return Trace(
         t_s=col("t_s"), knee_rad=knee, knee_vel_rad_per_s=col("knee_vel_rad_per_s"),
         smoothed_rate_rad_per_s=col("smoothed_rate_rad_per_s"), phase=col("phase").astype(np.int8),

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance, ImpedanceRange
+from kneetune.subjects.foot import FootModel
 from kneetune.sim.results import GaitVariation
 
 
@@ -224,6 +225,8 @@ class Subject:
     pelvis_min_height_m: float = 0.0  #: below this the walker has fallen (0: derived)
     heel_strike_timeout_s: float = 0.0  #: longest time without a prosthetic heel strike (0: derived)
     description: str = ""
+    #: ankles and feet (kneetune.subjects.foot); None: the point-footed walker (a sphere at the shank's end)
+    foot: FootModel | None = None
 
     def __post_init__(self) -> None:
         _positive("control_rate_hz", self.control_rate_hz)
@@ -242,12 +245,22 @@ class Subject:
 
     @property
     def body_mass_kg(self) -> float:
-        return self.pelvis.mass_kg + 2 * (self.thigh.mass_kg + self.shank.mass_kg)
+        f = self.foot
+        if f is None:
+            return self.pelvis.mass_kg + 2 * (self.thigh.mass_kg + self.shank.mass_kg)
+        shank = (f.prosthetic_shank or f.shank).mass_kg + f.shank.mass_kg
+        foot = (f.prosthetic_foot or f.foot).mass_kg + f.foot.mass_kg
+        return self.pelvis.mass_kg + 2 * f.thigh.mass_kg + shank + foot
+
+    @property
+    def foot_drop_m(self) -> float:
+        """Shank end to the floor with the foot flat (ankle height, or the foot sphere's radius)."""
+        return self.contact.sphere_radius_m if self.foot is None else self.foot.ankle_height_m
 
     @property
     def leg_length_m(self) -> float:
-        """Hip to the bottom of the foot sphere, knee straight."""
-        return self.thigh.length_m + self.shank.length_m + self.contact.sphere_radius_m
+        """Hip to the bottom of the foot (sphere, or flat foot), knee straight."""
+        return self.thigh.length_m + self.shank.length_m + self.foot_drop_m
 
     @property
     def fall_height_m(self) -> float:
@@ -258,12 +271,33 @@ class Subject:
         return self.heel_strike_timeout_s or 2.0 * self.hip.period_s
 
     def foot_height_below_hip_m(self, hip_rad: float, knee_rad: float) -> float:
-        """Vertical distance from the hip to the bottom of the foot sphere."""
-        return (
-            self.thigh.length_m * math.cos(hip_rad)
-            + self.shank.length_m * math.cos(hip_rad - knee_rad)
-            + self.contact.sphere_radius_m
-        )
+        """Vertical distance from the hip to the bottom of the foot (see :meth:`feet_below_hip_m`)."""
+        if self.foot is None:
+            return (
+                self.thigh.length_m * math.cos(hip_rad)
+                + self.shank.length_m * math.cos(hip_rad - knee_rad)
+                + self.contact.sphere_radius_m
+            )
+        return float(self.feet_below_hip_m(np.array([hip_rad]), np.array([knee_rad]))[0])
+
+    def feet_below_hip_m(self, hip_rad: NDArray[np.float64], knee_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Vertical distance from the hip to the lowest point of the foot (vectorised): the
+        bottom of the foot sphere, or of the lower of the heel and toe spheres with the ankle
+        at zero (the foot at right angles to the shank)."""
+        hip = np.asarray(hip_rad, dtype=float)
+        shank = hip - np.asarray(knee_rad, dtype=float)
+        ankle = self.thigh.length_m * np.cos(hip) + self.shank.length_m * np.cos(shank)
+        f = self.foot
+        if f is None:
+            out: NDArray[np.float64] = ankle + self.contact.sphere_radius_m
+            return out
+        (hx, hz), (tx, tz) = f.contact_points()
+        # a point (x forward, z up) of the foot frame turns with the shank: it lies
+        # -(x sin(shank) + z cos(shank)) below the ankle
+        heel = ankle - hx * np.sin(shank) - hz * np.cos(shank)
+        toe = ankle - tx * np.sin(shank) - tz * np.cos(shank)
+        out = np.maximum(heel, toe) + f.contact_radius_m
+        return out
 
     def initial_pelvis_height_m(self, variation: GaitVariation) -> float:
         """Pelvis height that puts the lowest foot ``clearance_m`` above ground."""

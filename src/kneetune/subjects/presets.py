@@ -29,7 +29,9 @@ from kneetune.subjects.model import (
     Subject,
 )
 
-SUBJECT_NAMES: tuple[str, ...] = ("tutorial", "adult")
+SUBJECT_NAMES: tuple[str, ...] = ("tutorial", "adult", "adult-foot", "adult-foot-symmetric")
+#: presets that take --mass-kg and --height-m
+SIZED_SUBJECTS: tuple[str, ...] = ("adult", "adult-foot", "adult-foot-symmetric")
 
 #: Winter's segment fractions (mass of body mass, length of height).
 WINTER_THIGH = (0.100, 0.245)
@@ -165,11 +167,17 @@ def adult(mass_kg: float = 70.0, height_m: float = 1.75) -> Subject:
 
 
 def make_subject(name: str, *, mass_kg: float | None = None, height_m: float | None = None) -> Subject:
-    """Build a preset by name; ``mass_kg``/``height_m`` apply to ``adult`` only."""
+    """Build a preset by name; ``mass_kg``/``height_m`` apply to the adult presets only
+    (``adult`` and the footed ``adult-foot``, ``adult-foot-symmetric``: docs/simulation.md)."""
     if name == "tutorial":
         if mass_kg is not None or height_m is not None:
             raise ValueError("--mass-kg and --height-m apply to the 'adult' subject only")
         return tutorial()
     if name == "adult":
         return adult(70.0 if mass_kg is None else mass_kg, 1.75 if height_m is None else height_m)
+    if name in ("adult-foot", "adult-foot-symmetric"):
+        from kneetune.subjects.presets_foot import adult_foot
+
+        return adult_foot(70.0 if mass_kg is None else mass_kg, 1.75 if height_m is None else height_m,
+                          symmetric=name == "adult-foot-symmetric")
     raise ValueError(f"unknown subject {name!r}; expected one of {', '.join(SUBJECT_NAMES)}")

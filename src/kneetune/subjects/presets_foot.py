@@ -1,0 +1,138 @@
+"""The footed adult walker (ankles and feet, :mod:`kneetune.subjects.foot`).
+
+``adult_foot(mass_kg, height_m)`` is the amputee: the right shank and foot
+are the Open-Source Leg's (masses from myo-sim 0.2.3), its ankle runs the
+OSL's ankle defaults, the left leg is Winter's with an intact ankle FSM.
+``symmetric=True`` gives both legs the intact segments and the intact ankle
+controller: the walker on which a limp (a difference between the two knees
+at equal knee impedance) can only come from the dynamics.
+
+Sizes other than the 70 kg, 1.75 m reference scale by dynamic similarity
+as :func:`kneetune.subjects.presets.adult` does (stiffness with ``r_m r_l``,
+damping with ``r_m r_l^1.5``, times with ``r_l^0.5``); the OSL's masses are
+absolute (a device does not scale with its user), its ankle gains scale
+like the intact ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from kneetune.impedance import Impedance, ImpedanceRange
+from kneetune.subjects.foot import (
+    OSL_ANKLE,
+    OSL_ANKLE_TRANSITIONS,
+    WINTER_ANKLE_HEIGHT,
+    WINTER_FOOT,
+    WINTER_FOOT_GYRATION,
+    WINTER_SHANK_COM,
+    WINTER_SHANK_GYRATION,
+    WINTER_THIGH_COM,
+    WINTER_THIGH_GYRATION,
+    AnkleController,
+    AnkleImpedance,
+    AnkleTransitions,
+    Body,
+    FootModel,
+    osl_foot,
+    osl_shank,
+    winter_segment,
+)
+from kneetune.subjects.model import ContactModel, HipServo, HipTrajectory, InitialState, Segment, Subject
+from kneetune.subjects.presets import (
+    ADULT_HEIGHT_RANGE_M,
+    ADULT_MASS_RANGE_KG,
+    ADULT_RANGE,
+    WINTER_HAT,
+    WINTER_SHANK,
+    WINTER_THIGH,
+)
+
+#: heel and metatarsal-head contacts as fractions of the foot's length, from the ankle
+#: (the ankle lies a fifth of the foot's length in front of the heel, the metatarsal heads
+#: at about 73 % of it: Winter's Fig. 4.1 and the foot's usual proportions)
+HEEL_FRACTION, TOE_FRACTION = -0.20, 0.53
+CONTACT_RADIUS_FRACTION = 0.02 / 1.75  #: contact sphere radius / height
+
+#: The intact ankle's impedance FSM at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad):
+#: stance dorsiflexion stiffness 4.3 N m/rad/kg (human quasi-stiffness in controlled
+#: dorsiflexion is of the order of 0.07-0.1 N m/deg/kg), push-off towards 15 deg of
+#: plantarflexion in late stance, the foot held near neutral in swing.  Not tuned.
+INTACT_ANKLE = AnkleImpedance((
+    (300.0, 3.0, 0.0),
+    (250.0, 3.0, math.radians(-15.0)),
+    (30.0, 1.0, 0.0),
+    (30.0, 1.0, 0.0),
+))
+INTACT_ANKLE_TRANSITIONS = AnkleTransitions(math.radians(6.0), 0.25, 0.15)
+
+
+def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool = False,
+               friction: float = 0.8, name: str = "") -> Subject:
+    """The footed anthropometric adult (see the module docstring)."""
+    lo, hi = ADULT_MASS_RANGE_KG
+    if not (math.isfinite(mass_kg) and lo <= mass_kg <= hi):
+        raise ValueError(f"--mass-kg {mass_kg:g} is outside the supported range [{lo:g}, {hi:g}] kg")
+    lo, hi = ADULT_HEIGHT_RANGE_M
+    if not (math.isfinite(height_m) and lo <= height_m <= hi):
+        raise ValueError(f"--height-m {height_m:g} is outside the supported range [{lo:g}, {hi:g}] m")
+    if not 0.6 <= friction <= 1.0:
+        raise ValueError(f"friction {friction:g} is outside the shoe-on-floor range [0.6, 1.0]")
+    r_m, r_l = mass_kg / 70.0, height_m / 1.75
+    k_scale, b_scale, t_scale = r_m * r_l, r_m * r_l**1.5, r_l**0.5
+    lt, ls = WINTER_THIGH[1] * height_m, WINTER_SHANK[1] * height_m
+    foot_len = WINTER_FOOT[1] * height_m
+    ankle_h = WINTER_ANKLE_HEIGHT * height_m
+    m_foot = WINTER_FOOT[0] * mass_kg
+    heel_x, toe_x = HEEL_FRACTION * foot_len, TOE_FRACTION * foot_len
+    # Winter's foot COM: midway between heel and toe tips, half the ankle height down
+    com_x = (HEEL_FRACTION + 0.5) * foot_len
+    foot_body = Body(m_foot, com_x, -0.5 * ankle_h, m_foot * (WINTER_FOOT_GYRATION * foot_len) ** 2)
+    intact = AnkleController(INTACT_ANKLE.scaled(k_scale, b_scale), INTACT_ANKLE_TRANSITIONS)
+    prosthetic = intact if symmetric else AnkleController(OSL_ANKLE.scaled(k_scale, b_scale), OSL_ANKLE_TRANSITIONS)
+    foot = FootModel(
+        foot=foot_body,
+        prosthetic_shank=None if symmetric else osl_shank(ls),
+        prosthetic_foot=None if symmetric else osl_foot(),
+        shank=winter_segment(WINTER_SHANK[0] * mass_kg, ls, WINTER_SHANK_COM, WINTER_SHANK_GYRATION),
+        thigh=winter_segment(WINTER_THIGH[0] * mass_kg, lt, WINTER_THIGH_COM, WINTER_THIGH_GYRATION),
+        ankle_height_m=ankle_h,
+        heel_x_m=heel_x,
+        toe_x_m=toe_x,
+        contact_radius_m=CONTACT_RADIUS_FRACTION * height_m,
+        intact_ankle=intact,
+        prosthetic_ankle=prosthetic,
+        ankle_max_torque_nm=168.2 * r_m,
+    )
+    base = Impedance.from_array([
+        [93.6094, 23.0595, 0.325837],  # STF
+        [307.508, 82.7452, -0.0768714],  # STE
+        [31.0522, 2.33684, 0.679609],  # SWF
+        [55.4054, 6.16510, 0.0258187],  # SWE
+    ])
+    arr = base.to_array()
+    arr[:, 0] *= k_scale
+    arr[:, 1] *= b_scale
+    nominal = Impedance.from_array(arr)
+    kind = "symmetric" if symmetric else "amputee (OSL shank, foot and ankle on the right)"
+    return Subject(
+        name=name or ("adult-foot-symmetric" if symmetric else "adult-foot"),
+        pelvis=Segment(WINTER_HAT * mass_kg, 0.2),
+        thigh=Segment(WINTER_THIGH[0] * mass_kg, lt),
+        shank=Segment(WINTER_SHANK[0] * mass_kg, ls),
+        hip_half_width_m=0.10,
+        hip=HipTrajectory(amplitude=1.05232, offset_deg=0.03465, period_s=1.04507 * t_scale, phase0=0.01918),
+        hip_servo=HipServo(kp_nm_per_rad=80000.0 * k_scale, kv_nms_per_rad=2000.0 * b_scale),
+        initial=InitialState(
+            forward_speed_m_per_s=1.4658 * t_scale,
+            vertical_speed_m_per_s=-0.5 * t_scale,
+            knee_rate_rad_per_s=(3.58 / t_scale, 3.32 / t_scale),
+        ),
+        nominal_impedance=nominal,
+        intact_impedance=nominal,
+        impedance_range=ImpedanceRange.relative(nominal, ADULT_RANGE),
+        contact=dataclasses.replace(ContactModel(), friction=friction, hc_static_friction=friction),
+        foot=foot,
+        description=f"footed adult, {mass_kg:g} kg, {height_m:g} m, {kind}",
+    )
