@@ -54,17 +54,28 @@ def search(
     json_out: Annotated[
         bool, typer.Option("--json", help="Print one JSON object (cost, evaluations, impedance, history).")
     ] = False,
+    cost: Annotated[
+        str, typer.Option(help="episodic (a clean, robust cycle from the heel strike) or continuous (a long "
+                               "walk from the hand-set state: human-like, no limp, regular, one gait; mujoco)")
+    ] = "episodic",
 ) -> None:
     """Evolution-strategy search of a clean, robust nominal impedance (starts at the preset's)."""
     from kneetune.sim.registry import make_simulator, require_backend
     from kneetune.subjects import make_subject
     from kneetune.subjects.operating_point import describe, search_operating_point
 
+    from kneetune.subjects.continuous_gait import continuous_cost
+
     with user_errors():
         require_backend(backend)
         s = make_subject(subject)
+        if cost not in ("episodic", "continuous"):
+            raise ValueError(f"--cost {cost!r} is not one of episodic, continuous")
+        if cost == "continuous" and backend != "mujoco":
+            raise ValueError("--cost continuous runs on --backend mujoco")
     res = search_operating_point(lambda sub: make_simulator(backend, sub), s, start=s.nominal_impedance,
-                                 seed=seed, generations=generations)
+                                 seed=seed, generations=generations,
+                                 cost=continuous_cost if cost == "continuous" else None)
     if json_out:
         print_json({"cost": res.cost, "evaluations": res.evaluations, "impedance": res.impedance.to_dict(),
                     "history": list(res.history)})

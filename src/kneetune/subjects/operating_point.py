@@ -24,6 +24,7 @@ every backend (``tests/sim/test_clean_cycle.py``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -121,20 +122,23 @@ def search_operating_point(
     population: int = 16,
     sigma_log: float = 0.3,
     sigma_rad: float = 0.08,
+    cost: Callable[..., float] | None = None,
 ) -> SearchResult:
-    """Evolution strategy from ``start``; returns the best impedance found."""
+    """Evolution strategy from ``start``; returns the best impedance found.  ``cost`` (same
+    arguments as :func:`impedance_cost`, its default) may replace the cost."""
+    impedance_cost_fn = impedance_cost if cost is None else cost
     rng = np.random.default_rng(seed)
     mean = _encode(start)
     sigma = np.tile([sigma_log, sigma_log, sigma_rad], 4)
     mu = population // 2
     w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
     w /= w.sum()
-    best_z, best_cost = mean.copy(), impedance_cost(sim_factory, subject, start, rng)
+    best_z, best_cost = mean.copy(), impedance_cost_fn(sim_factory, subject, start, rng)
     history = [best_cost]
     evals = 1
     for _ in range(generations):
         zs = mean + sigma * rng.standard_normal((population, 12))
-        costs = np.array([impedance_cost(sim_factory, subject, _decode(z), rng) for z in zs])
+        costs = np.array([impedance_cost_fn(sim_factory, subject, _decode(z), rng) for z in zs])
         evals += population
         order = np.argsort(costs)
         if costs[order[0]] < best_cost:

@@ -58,14 +58,35 @@ CONTACT_RADIUS_FRACTION = 0.02 / 1.75  #: contact sphere radius / height
 #: The intact ankle's impedance FSM at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad):
 #: stance dorsiflexion stiffness 4.3 N m/rad/kg (human quasi-stiffness in controlled
 #: dorsiflexion is of the order of 0.07-0.1 N m/deg/kg), push-off towards 15 deg of
-#: plantarflexion in late stance, the foot held near neutral in swing.  Not tuned.
+#: plantarflexion in late stance; in swing the foot is pulled up (20 deg of dorsiflexion in early
+#: swing, for toe clearance: with 30 N m/rad and 0 deg the toe scuffed right after toe-off) and
+#: held at 5 deg in late swing.  Chosen by hand so that the walker walks, not tuned.
 INTACT_ANKLE = AnkleImpedance((
     (300.0, 3.0, 0.0),
     (250.0, 3.0, math.radians(-15.0)),
-    (30.0, 1.0, 0.0),
-    (30.0, 1.0, 0.0),
+    (120.0, 2.0, math.radians(20.0)),
+    (120.0, 2.0, math.radians(5.0)),
 ))
 INTACT_ANKLE_TRANSITIONS = AnkleTransitions(math.radians(6.0), 0.25, 0.15)
+#: MuJoCo contact of the heel and toe spheres: time constant 4 ms, damping ratio 1.5 (the
+#: point-footed walker's 2 ms, 1.0 bounced the 2-cm spheres off the floor at heel strike)
+FOOT_SOLREF = (0.004, 1.5)
+
+
+#: The knee's nominal impedance at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad), per phase
+#: STF, STE, SWF, SWE; the same on both knees.  Started from the point-footed adult's table: its
+#: swing extension is too slow for a shank that carries a foot (the swing leg landed toe first
+#: with the knee 30-45 deg flexed), so SWE K and B are 8x; its STE equilibrium (-4.4 deg) drove
+#: the stance knee onto its extension stop, and a knee that rests on a hard stop in one stance
+#: and not in the other is what let the walker limp (two mirror-image limit cycles: STF 13 vs
+#: 23 deg, STE -1.5 vs 8 deg); STE theta_e +6 deg keeps both stance knees off the stop, and the
+#: two knees agree within 0.01 deg (docs/simulation.md, "The footed adult").
+FOOT_KNEE_NOMINAL = (
+    (93.6094, 23.0595, 0.325837),  # STF
+    (307.508, 82.7452, math.radians(6.0)),  # STE
+    (31.0522, 2.33684, 0.679609),  # SWF
+    (443.243, 49.3208, 0.0258187),  # SWE
+)
 
 
 def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool = False,
@@ -105,12 +126,7 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         prosthetic_ankle=prosthetic,
         ankle_max_torque_nm=168.2 * r_m,
     )
-    base = Impedance.from_array([
-        [93.6094, 23.0595, 0.325837],  # STF
-        [307.508, 82.7452, -0.0768714],  # STE
-        [31.0522, 2.33684, 0.679609],  # SWF
-        [55.4054, 6.16510, 0.0258187],  # SWE
-    ])
+    base = Impedance.from_array(FOOT_KNEE_NOMINAL)
     arr = base.to_array()
     arr[:, 0] *= k_scale
     arr[:, 1] *= b_scale
@@ -132,7 +148,8 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         nominal_impedance=nominal,
         intact_impedance=nominal,
         impedance_range=ImpedanceRange.relative(nominal, ADULT_RANGE),
-        contact=dataclasses.replace(ContactModel(), friction=friction, hc_static_friction=friction),
+        contact=dataclasses.replace(ContactModel(), friction=friction, hc_static_friction=friction,
+                                    mujoco_solref=FOOT_SOLREF),
         foot=foot,
         description=f"footed adult, {mass_kg:g} kg, {height_m:g} m, {kind}",
     )

@@ -1,0 +1,235 @@
+"""``kneetune bench walker``: does the footed adult walk like a person, without a limp, regularly?
+
+Measured in continuous walking at equal knee impedance (the subject's nominal on
+both knees) on the symmetric footed walker (``adult-foot-symmetric``: equal
+segments and ankle controllers, so that a limp can only come from the
+dynamics), per person of a grid of body mass x height x pace:
+
+* ``fell``: any walk fell;
+* ``limp_peak_deg_max``: the largest difference between the two knees' mean STF,
+  STE and SWF peaks over cycles ``settle``..``cycles`` (the largest over the
+  person's walks); ``limp_duration_pct_max``: the same for the phase durations,
+  in % of the cycle;
+* ``limit_cycle_spread_deg`` (the reference person, walked from ``states``
+  perturbed initial states, :func:`kneetune.subjects.continuous_gait.perturbed`):
+  the largest spread, over the states, of any mean peak of either knee;
+* ``jitter_sd_deg_max``: the largest cycle-to-cycle sd of any peak (noise-free);
+* ``slip_mm_max``: the largest net slip of any foot contact sphere over one
+  contact interval (:mod:`kneetune.sim.foot_probe`), measured on one walk.
+
+``normative_rms_deg``: the reference person's mean knee (both knees), hip and
+ankle curves (cycles ``settle``.., heel strike to heel strike) against the
+normative adult curves of :mod:`kneetune.bench.normative_adult`; ``--figure``
+draws the overlay.  ``cycles_per_s``: continuous cycles per CPU second of the
+walking thread (compiled loop) of the footed walker, and of the point-footed
+``adult`` in the same run (``cycles_per_s_previous_adult``).
+
+Paces follow the tracking experiment's rule (``kneetune.tuning.tracking.pace_variation``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kneetune.features import heel_strike_indices
+from kneetune.sim.results import NOMINAL_GAIT, GaitVariation
+from kneetune.subjects import make_subject
+from kneetune.subjects.continuous_gait import ContinuousWalk, gait_measures, perturbed, walk_from_start
+from kneetune.subjects.model import Subject
+
+Array = NDArray[np.float64]
+SUBJECT = "adult-foot-symmetric"
+PREVIOUS = "adult"
+GRID_MASSES_KG = (50.0, 80.0, 110.0)
+GRID_HEIGHTS_M = (1.55, 1.75, 1.95)
+GRID_PACES_PCT = (80, 90, 100, 110, 120)
+
+
+@dataclass
+class PersonRow:
+    mass_kg: float
+    height_m: float
+    pace: float  #: percent of the person's own pace
+    engine: str
+    fell: bool
+    limp_peak_deg_max: float
+    limp_duration_pct_max: float
+    limit_cycle_spread_deg: float | None
+    jitter_sd_deg_max: float
+    slip_mm_max: float | None
+    cycles: int
+    fall_reason: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        def num(x: float | None) -> float | None:
+            return None if x is None or not math.isfinite(x) else round(float(x), 4)
+        return {"mass_kg": self.mass_kg, "height_m": self.height_m, "pace": self.pace, "engine": self.engine,
+                "fell": self.fell, "limp_peak_deg_max": num(self.limp_peak_deg_max),
+                "limp_duration_pct_max": num(self.limp_duration_pct_max),
+                "limit_cycle_spread_deg": num(self.limit_cycle_spread_deg),
+                "jitter_sd_deg_max": num(self.jitter_sd_deg_max), "slip_mm_max": num(self.slip_mm_max),
+                "cycles": self.cycles, "fall_reason": self.fall_reason}
+
+
+def _pace(percent: float) -> GaitVariation:
+    from kneetune.tuning.tracking import pace_variation
+
+    return NOMINAL_GAIT if percent == 100 else pace_variation(percent)
+
+
+def probed_walk(subject: Subject, cycles: int, variation: GaitVariation = NOMINAL_GAIT) -> tuple[
+        ContinuousWalk, dict[str, Array], float]:
+    """One continuous walk on the probed physics: its features, the mean joint curves over
+    its cycles from ``min(20, cycles // 2)`` on (101 points, deg), and the largest slip [mm]."""
+    from kneetune.sim.foot_probe import ProbedFootPhysics
+
+    phys = ProbedFootPhysics(subject)
+    walk = walk_from_start(phys, subject, subject.nominal_impedance, cycles, variation=variation, keep_trace=True)
+    rec = phys.record()
+    tr = walk.trace
+    assert tr is not None
+    hs = heel_strike_indices(tr.phase[:, 0])
+    first = min(20, max(len(hs) // 2, 1))
+    grid = np.linspace(0.0, 1.0, 101)
+    acc: dict[str, list[Array]] = {"knee_prosthetic": [], "knee_intact": [], "hip": [], "ankle": []}
+    hs_l = heel_strike_indices(tr.phase[:, 1])
+    for a, b in zip(hs[first:-1], hs[first + 1:], strict=False):
+        t = tr.t_s[a:b + 1]
+        u = (t - t[0]) / (t[-1] - t[0])
+        acc["knee_prosthetic"].append(np.interp(grid, u, np.degrees(tr.knee_rad[a:b + 1, 0])))
+        acc["hip"].append(np.interp(grid, u, np.degrees(tr.hip_rad[a:b + 1, 0])))
+        acc["ankle"].append(np.interp(grid, u, np.degrees(rec.ankle_rad[a:b + 1, 0])))
+    for a, b in zip(hs_l[first:-1], hs_l[first + 1:], strict=False):
+        t = tr.t_s[a:b + 1]
+        u = (t - t[0]) / (t[-1] - t[0])
+        acc["knee_intact"].append(np.interp(grid, u, np.degrees(tr.knee_rad[a:b + 1, 1])))
+    curves = {k: (np.mean(v, axis=0) if v else np.full(101, np.nan)) for k, v in acc.items()}
+    t_from = float(tr.t_s[hs[first]]) if len(hs) > first else math.inf
+    slips = rec.slips_m(t_from)
+    return walk, curves, float(slips.max() * 1000.0) if slips.size else math.nan
+
+
+def _row(mass: float, height: float, pace: float, walks: list[ContinuousWalk], settle: int, cycles: int,
+         slip_mm: float | None, spread: bool) -> PersonRow:
+    fell = any(w.fell or w.cycles < cycles for w in walks)
+    reason = next((w.fall_reason for w in walks if w.fell), None)
+    ms = [gait_measures(w.window(settle)) for w in walks if w.cycles > settle + 1]
+    if not ms:
+        nan = math.nan
+        return PersonRow(mass, height, pace, "mujoco", True, nan, nan, None, nan, slip_mm, 0, reason)
+    sp: float | None = None
+    if spread and len(ms) > 1:
+        means = np.stack([m.mean_peak_deg for m in ms])
+        sp = float((means.max(axis=0) - means.min(axis=0)).max())
+    return PersonRow(
+        mass, height, pace, "mujoco", fell,
+        max(m.limp_peak_deg for m in ms), max(m.limp_duration_pct for m in ms), sp,
+        max(m.jitter_sd_deg for m in ms), slip_mm, min(w.cycles for w in walks), reason)
+
+
+def continuous_rate(name: str, cycles: int = 60, repeats: int = 3) -> float:
+    """Continuous cycles per CPU second of the walking thread (compiled loop where it runs),
+    best of ``repeats``."""
+    from kneetune.sim.registry import make_physics
+    from kneetune.sim.runner import run_episode
+
+    s = make_subject(name)
+    phys = make_physics("mujoco", s)
+    run_episode(phys, s, s.nominal_impedance, complete_cycles=2, t_max_s=4 * s.hip.period_s)  # compile/warm
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        ep = run_episode(phys, s, s.nominal_impedance, complete_cycles=cycles, t_max_s=(cycles + 3) * s.hip.period_s,
+                         need_intact=False)
+        cpu = time.thread_time() - t0
+        sim = float(ep.trace.t_s[-1] - ep.trace.t_s[0])
+        best = max(best, sim / s.hip.period_s / cpu)
+    return best
+
+
+def bench_walker(*, cycles: int = 500, states: int = 10, grid_cycles: int = 60, settle: int = 20,
+                 seed: int = 0, figure: Path | None = None, subject: str = SUBJECT,
+                 grid: bool = True) -> dict[str, Any]:
+    """Every figure of ``kneetune bench walker`` (see the module docstring)."""
+    from kneetune.bench.normative_adult import PERCENT, curves, rms_deg
+    from kneetune.sim.registry import make_physics
+
+    rng = np.random.default_rng(seed)
+    ref = make_subject(subject)
+    people: list[PersonRow] = []
+    # the reference person: `states` perturbed starts (the first unperturbed), `cycles` cycles each
+    phys = make_physics("mujoco", ref)
+    walks = [walk_from_start(phys, ref if k == 0 else perturbed(ref, rng), ref.nominal_impedance, cycles)
+             for k in range(states)]
+    pw, curv, slip = probed_walk(ref, min(cycles, 60))
+    people.append(_row(70.0, 1.75, 100.0, walks, settle, cycles, slip, spread=True))
+    pct = np.linspace(0.0, 100.0, 101)
+    knee = 0.5 * (curv["knee_prosthetic"] + curv["knee_intact"])
+    norm = {"knee": rms_deg(pct, knee, "knee"), "hip": rms_deg(pct, curv["hip"], "hip"),
+            "ankle": rms_deg(pct, curv["ankle"], "ankle")}
+    if grid:
+        for mass in GRID_MASSES_KG:
+            for height in GRID_HEIGHTS_M:
+                person = make_subject(subject, mass_kg=mass, height_m=height)
+                for pace in GRID_PACES_PCT:
+                    var = _pace(pace)
+                    w, _, slip_p = probed_walk(person, grid_cycles, var)
+                    people.append(_row(mass, height, float(pace), [w], settle, grid_cycles, slip_p, spread=False))
+    if figure is not None:
+        _figure(figure, pct, curv, PERCENT, curves())
+    return {
+        "subject": subject,
+        "people": [p.to_dict() for p in people],
+        "normative_rms_deg": {k: round(v, 3) for k, v in norm.items()},
+        "normative_source": "Vicon adult normal (gaitutils 0.13.9 normal.gcd); hip = thigh to vertical",
+        "cycles_per_s": round(continuous_rate(subject), 1),
+        "cycles_per_s_previous_adult": round(continuous_rate(PREVIOUS), 1),
+        "engines_not_run": {"opensim": "the footed walker has no OpenSim model yet (docs/simulation.md)"},
+    }
+
+
+def _figure(path: Path, pct: Array, walker: dict[str, Array], norm_pct: Array, norm: dict[str, Array]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    pairs = (("knee", ("knee_prosthetic", "knee_intact")), ("hip", ("hip",)), ("ankle", ("ankle",)))
+    for ax, (joint, keys) in zip(axes, pairs, strict=True):
+        ax.plot(norm_pct, norm[joint], "k--", label="normative adult (Vicon, gaitutils)")
+        for k in keys:
+            ax.plot(pct, walker[k], label=k.replace("_", " "))
+        ax.set_title(joint + (" (thigh to vertical)" if joint == "hip" else ""))
+        ax.set_xlabel("% gait cycle")
+        ax.set_ylabel("deg (flexion / dorsiflexion +)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp" + path.suffix)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def describe(result: dict[str, Any]) -> str:
+    lines = [f"# kneetune bench walker ({result['subject']}, mujoco)",
+             "| mass kg | height m | pace % | fell | limp peak deg | limp duration % | spread deg | jitter sd deg "
+             "| slip mm | cycles |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for p in result["people"]:
+        lines.append("| " + " | ".join(str(p[k]) for k in (
+            "mass_kg", "height_m", "pace", "fell", "limp_peak_deg_max", "limp_duration_pct_max",
+            "limit_cycle_spread_deg", "jitter_sd_deg_max", "slip_mm_max", "cycles")) + " |")
+    n = result["normative_rms_deg"]
+    lines.append(f"normative RMS [deg]: knee {n['knee']}, hip {n['hip']}, ankle {n['ankle']}")
+    lines.append(f"continuous cycles/s (CPU): {result['cycles_per_s']} (point-footed adult "
+                 f"{result['cycles_per_s_previous_adult']})")
+    return "\n".join(lines)

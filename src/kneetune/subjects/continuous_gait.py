@@ -1,0 +1,174 @@
+"""Continuous-walking measures of a walker's gait, and the search cost built on them.
+
+:func:`walk_from_start` walks a subject from its hand-set initial state (or a
+perturbed copy, :func:`perturbed`) for many consecutive cycles at one knee
+impedance and returns both knees' features per cycle.  :func:`gait_measures`
+reduces them to what ``kneetune bench walker`` reports:
+
+* **limp**: the largest difference between the two knees' mean STF, STE and
+  SWF peaks [deg], and between their mean phase durations [% of the cycle];
+* **jitter**: the largest cycle-to-cycle standard deviation of any peak of
+  either knee [deg].
+
+:func:`continuous_cost` is the ``kneetune subject search --cost continuous``
+cost: a walk of ``cycles`` cycles from the hand-set state and one from a
+perturbed state must not fall, must walk a human-like knee profile (the
+targets of :mod:`kneetune.subjects.operating_point`) with both knees alike
+(no limp), regularly (small jitter), and both walks must settle on the same
+cycle (one gait).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kneetune.impedance import Impedance, ImpedanceRange
+from kneetune.sim.physics import Physics
+from kneetune.sim.results import NOMINAL_GAIT, GaitVariation, Trace
+from kneetune.subjects.model import Subject
+from kneetune.subjects.operating_point import HUMAN_PEAKS_DEG, HUMAN_SHARES
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ContinuousWalk:
+    """Features of the complete cycles of one continuous walk (both knees measured)."""
+
+    fell: bool
+    fall_reason: str | None
+    prosthetic_peak_deg: Array  #: (cycles, 4)
+    intact_peak_deg: Array
+    prosthetic_duration_s: Array  #: (cycles, 4), transition durations
+    intact_duration_s: Array
+    cycle_s: Array  #: (cycles,)
+    cpu_s: float
+    sim_s: float
+    trace: Trace | None = None  #: with ``keep_trace``
+
+    @property
+    def cycles(self) -> int:
+        return int(self.cycle_s.size)
+
+    def window(self, first: int, last: int | None = None) -> ContinuousWalk:
+        sl = slice(first, last)
+        return dataclasses.replace(
+            self, prosthetic_peak_deg=self.prosthetic_peak_deg[sl], intact_peak_deg=self.intact_peak_deg[sl],
+            prosthetic_duration_s=self.prosthetic_duration_s[sl], intact_duration_s=self.intact_duration_s[sl],
+            cycle_s=self.cycle_s[sl])
+
+
+def perturbed(subject: Subject, rng: np.random.Generator, scale: float = 1.0) -> Subject:
+    """``subject`` with a randomly perturbed initial state: forward speed +-5 %, knee angles
+    +-2 deg, knee rates +-10 % (uniform, times ``scale``)."""
+    ini = subject.initial
+    u = rng.uniform(-1.0, 1.0, size=5) * scale
+    new = replace(
+        ini,
+        forward_speed_m_per_s=ini.forward_speed_m_per_s * (1.0 + 0.05 * u[0]),
+        knee_rad=(ini.knee_rad[0] + math.radians(2.0) * u[1], ini.knee_rad[1] + math.radians(2.0) * u[2]),
+        knee_rate_rad_per_s=(ini.knee_rate_rad_per_s[0] * (1.0 + 0.1 * u[3]),
+                             ini.knee_rate_rad_per_s[1] * (1.0 + 0.1 * u[4])),
+    )
+    return replace(subject, initial=new)
+
+
+def walk_from_start(physics: Physics, subject: Subject, impedance: Impedance, cycles: int, *,
+                    variation: GaitVariation = NOMINAL_GAIT, keep_trace: bool = False) -> ContinuousWalk:
+    """Walk ``cycles`` consecutive cycles from ``subject``'s initial state at ``impedance`` on both
+    knees (``subject.intact_impedance`` is set to it), on ``physics`` (of that subject)."""
+    from kneetune.sim.runner import run_episode
+
+    s = replace(subject, intact_impedance=impedance)
+    period = subject.hip.period_s * variation.period_scale
+    ep = run_episode(physics, s, impedance, complete_cycles=cycles, t_max_s=(cycles + 3) * 1.5 * period,
+                     variation=variation, need_intact=True)
+    cyc = [c for c in ep.cycles if c.intact is not None]
+    def arr(rows: list[Array]) -> Array:
+        return np.array(rows, dtype=float).reshape(-1, 4)
+    return ContinuousWalk(
+        fell=ep.fell, fall_reason=ep.fall_reason,
+        prosthetic_peak_deg=arr([np.degrees(c.prosthetic.peaks_rad()) for c in cyc]),
+        intact_peak_deg=arr([np.degrees(c.intact.peaks_rad()) for c in cyc if c.intact is not None]),
+        prosthetic_duration_s=arr([c.prosthetic.durations_s() for c in cyc]),
+        intact_duration_s=arr([c.intact.durations_s() for c in cyc if c.intact is not None]),
+        cycle_s=np.array([c.duration_s for c in cyc], dtype=float),
+        cpu_s=ep.cpu_s, sim_s=float(ep.trace.t_s[-1] - ep.trace.t_s[0]) if ep.trace.t_s.size else 0.0,
+        trace=ep.trace if keep_trace else None,
+    )
+
+
+@dataclass(frozen=True)
+class GaitMeasures:
+    limp_peak_deg: float  #: max over STF, STE, SWF of |mean prosthetic - mean intact peak|
+    limp_duration_pct: float  #: max over the phases of |mean duration difference| / mean cycle
+    jitter_sd_deg: float  #: max over both knees' peaks of the cycle-to-cycle sd
+    mean_peak_deg: Array  #: (2, 4): prosthetic, intact
+    mean_share: Array  #: (2, 4): phase durations / cycle
+
+
+def gait_measures(w: ContinuousWalk) -> GaitMeasures:
+    if w.cycles < 2:
+        nan = math.nan
+        return GaitMeasures(nan, nan, nan, np.full((2, 4), nan), np.full((2, 4), nan))
+    mp, mi = w.prosthetic_peak_deg.mean(axis=0), w.intact_peak_deg.mean(axis=0)
+    dp, di = w.prosthetic_duration_s.mean(axis=0), w.intact_duration_s.mean(axis=0)
+    cyc = float(w.cycle_s.mean())
+    jitter = float(max(w.prosthetic_peak_deg.std(axis=0).max(), w.intact_peak_deg.std(axis=0).max()))
+    return GaitMeasures(
+        limp_peak_deg=float(np.abs(mp - mi)[:3].max()),
+        limp_duration_pct=float(np.abs(dp - di).max() / cyc * 100.0),
+        jitter_sd_deg=jitter,
+        mean_peak_deg=np.stack([mp, mi]),
+        mean_share=np.stack([dp / dp.sum(), di / di.sum()]),
+    )
+
+
+def _wide_range(imp: Impedance) -> ImpedanceRange:
+    return ImpedanceRange.around(imp, low_factor=0.01, high_factor=100.0, equilibrium_margin_rad=2.0)
+
+
+def continuous_cost(
+    sim_factory: object,
+    subject: Subject,
+    impedance: Impedance,
+    rng: np.random.Generator,
+    *,
+    cycles: int = 16,
+    settle: int = 6,
+    min_phase_s: float = 0.06,
+) -> float:
+    """The continuous-walking search cost (see the module docstring); lower is better."""
+    from kneetune.sim.registry import make_physics
+
+    del sim_factory
+    sub = replace(subject, nominal_impedance=impedance, intact_impedance=impedance,
+                  impedance_range=_wide_range(impedance))
+    backend = "mujoco"
+    physics = make_physics(backend, sub)
+    walks = [walk_from_start(physics, sub, impedance, cycles),
+             walk_from_start(physics, perturbed(sub, rng), impedance, cycles)]
+    cost = 0.0
+    means = []
+    for w in walks:
+        if w.fell or w.cycles < cycles:
+            cost += 1e3 + 50.0 * (cycles - w.cycles)
+            continue
+        m = gait_measures(w.window(settle))
+        means.append(m.mean_peak_deg)
+        for k in range(2):
+            cost += float(np.sum(((m.mean_peak_deg[k] - HUMAN_PEAKS_DEG) / 5.0) ** 2))
+            cost += float(np.sum(((m.mean_share[k] - HUMAN_SHARES) / 0.03) ** 2))
+        short = np.clip(min_phase_s - np.concatenate([w.prosthetic_duration_s, w.intact_duration_s]), 0.0, None)
+        cost += float(np.sum(short**2) / 0.01**2)
+        cost += (m.limp_peak_deg / 0.5) ** 2 + (m.limp_duration_pct / 1.0) ** 2
+        cost += (m.jitter_sd_deg / 0.2) ** 2
+    if len(means) == 2:
+        cost += float(np.max(np.abs(means[0] - means[1])) / 0.2) ** 2
+    physics.close()
+    return cost
