@@ -19,7 +19,7 @@ dynamics), per person of a grid of body mass x height x pace:
 
 ``normative_rms_deg``: the reference person's mean knee (both knees), hip and
 ankle curves (cycles ``settle``.., heel strike to heel strike) against the
-normative adult curves of :mod:`kneetune.bench.normative_adult`; ``--figure``
+normative adult curves of :mod:`kneetune.subjects.normative_adult`; ``--figure``
 draws the overlay.  ``cycles_per_s``: continuous cycles per CPU second of the
 walking thread (compiled loop) of the footed walker, and of the point-footed
 ``adult`` in the same run (``cycles_per_s_previous_adult``).
@@ -158,7 +158,7 @@ def bench_walker(*, cycles: int = 500, states: int = 10, grid_cycles: int = 60, 
                  seed: int = 0, figure: Path | None = None, subject: str = SUBJECT,
                  grid: bool = True) -> dict[str, Any]:
     """Every figure of ``kneetune bench walker`` (see the module docstring)."""
-    from kneetune.bench.normative_adult import PERCENT, curves, rms_deg
+    from kneetune.subjects.normative_adult import PERCENT, curves, rms_deg
     from kneetune.sim.registry import make_physics
 
     rng = np.random.default_rng(seed)

@@ -83,7 +83,8 @@ def build_foot_mjcf(subject: Subject) -> str:
     gear = _f(1.0)
     return f"""<mujoco model="kneetune-{subject.name}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{subject.mujoco_dt_s:.12g}" gravity="0 0 -9.80665" integrator="{subject.mujoco_integrator}">
+  <option timestep="{subject.mujoco_dt_s:.12g}" gravity="0 0 -9.80665" integrator="{subject.mujoco_integrator}"
+          cone="{foot.mujoco_cone}" impratio="{_f(foot.mujoco_impratio)}">
     <flag island="disable"/>
   </option>
   <worldbody>

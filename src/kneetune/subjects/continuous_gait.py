@@ -12,10 +12,10 @@ reduces them to what ``kneetune bench walker`` reports:
 
 :func:`continuous_cost` is the ``kneetune subject search --cost continuous``
 cost: a walk of ``cycles`` cycles from the hand-set state and one from a
-perturbed state must not fall, must walk a human-like knee profile (the
-targets of :mod:`kneetune.subjects.operating_point`) with both knees alike
-(no limp), regularly (small jitter), and both walks must settle on the same
-cycle (one gait).
+perturbed state must not fall, must walk the normative adult's knee curve
+(RMS against :mod:`kneetune.subjects.normative_adult`, both knees) with both
+knees alike (no limp), regularly (small jitter), with no phase shorter than
+``min_phase_s``, and both walks must settle on the same cycle (one gait).
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ from kneetune.impedance import Impedance, ImpedanceRange
 from kneetune.sim.physics import Physics
 from kneetune.sim.results import NOMINAL_GAIT, GaitVariation, Trace
 from kneetune.subjects.model import Subject
-from kneetune.subjects.operating_point import HUMAN_PEAKS_DEG, HUMAN_SHARES
 
 Array = NDArray[np.float64]
 
@@ -46,6 +45,8 @@ class ContinuousWalk:
     intact_peak_deg: Array
     prosthetic_duration_s: Array  #: (cycles, 4), transition durations
     intact_duration_s: Array
+    prosthetic_profile_deg: Array  #: (cycles, 101): knee angle over the cycle
+    intact_profile_deg: Array
     cycle_s: Array  #: (cycles,)
     cpu_s: float
     sim_s: float
@@ -60,6 +61,7 @@ class ContinuousWalk:
         return dataclasses.replace(
             self, prosthetic_peak_deg=self.prosthetic_peak_deg[sl], intact_peak_deg=self.intact_peak_deg[sl],
             prosthetic_duration_s=self.prosthetic_duration_s[sl], intact_duration_s=self.intact_duration_s[sl],
+            prosthetic_profile_deg=self.prosthetic_profile_deg[sl], intact_profile_deg=self.intact_profile_deg[sl],
             cycle_s=self.cycle_s[sl])
 
 
@@ -89,14 +91,16 @@ def walk_from_start(physics: Physics, subject: Subject, impedance: Impedance, cy
     ep = run_episode(physics, s, impedance, complete_cycles=cycles, t_max_s=(cycles + 3) * 1.5 * period,
                      variation=variation, need_intact=True)
     cyc = [c for c in ep.cycles if c.intact is not None]
-    def arr(rows: list[Array]) -> Array:
-        return np.array(rows, dtype=float).reshape(-1, 4)
+    def arr(rows: list[Array], n: int = 4) -> Array:
+        return np.array(rows, dtype=float).reshape(-1, n)
     return ContinuousWalk(
         fell=ep.fell, fall_reason=ep.fall_reason,
         prosthetic_peak_deg=arr([np.degrees(c.prosthetic.peaks_rad()) for c in cyc]),
         intact_peak_deg=arr([np.degrees(c.intact.peaks_rad()) for c in cyc if c.intact is not None]),
         prosthetic_duration_s=arr([c.prosthetic.durations_s() for c in cyc]),
         intact_duration_s=arr([c.intact.durations_s() for c in cyc if c.intact is not None]),
+        prosthetic_profile_deg=arr([np.degrees(c.prosthetic.profile_rad) for c in cyc], 101),
+        intact_profile_deg=arr([np.degrees(c.intact.profile_rad) for c in cyc if c.intact is not None], 101),
         cycle_s=np.array([c.duration_s for c in cyc], dtype=float),
         cpu_s=ep.cpu_s, sim_s=float(ep.trace.t_s[-1] - ep.trace.t_s[0]) if ep.trace.t_s.size else 0.0,
         trace=ep.trace if keep_trace else None,
@@ -129,6 +133,13 @@ def gait_measures(w: ContinuousWalk) -> GaitMeasures:
     )
 
 
+def knee_rms_deg(profile_deg: Array) -> float:
+    """RMS [deg] of a knee curve (101 points over the cycle) against the normative adult's."""
+    from kneetune.subjects.normative_adult import rms_deg
+
+    return rms_deg(np.linspace(0.0, 100.0, profile_deg.size), profile_deg, "knee")
+
+
 def _wide_range(imp: Impedance) -> ImpedanceRange:
     return ImpedanceRange.around(imp, low_factor=0.01, high_factor=100.0, equilibrium_margin_rad=2.0)
 
@@ -159,11 +170,11 @@ def continuous_cost(
         if w.fell or w.cycles < cycles:
             cost += 1e3 + 50.0 * (cycles - w.cycles)
             continue
-        m = gait_measures(w.window(settle))
+        win = w.window(settle)
+        m = gait_measures(win)
         means.append(m.mean_peak_deg)
-        for k in range(2):
-            cost += float(np.sum(((m.mean_peak_deg[k] - HUMAN_PEAKS_DEG) / 5.0) ** 2))
-            cost += float(np.sum(((m.mean_share[k] - HUMAN_SHARES) / 0.03) ** 2))
+        for prof in (win.prosthetic_profile_deg, win.intact_profile_deg):
+            cost += (knee_rms_deg(prof.mean(axis=0)) / 2.0) ** 2
         short = np.clip(min_phase_s - np.concatenate([w.prosthetic_duration_s, w.intact_duration_s]), 0.0, None)
         cost += float(np.sum(short**2) / 0.01**2)
         cost += (m.limp_peak_deg / 0.5) ** 2 + (m.limp_duration_pct / 1.0) ** 2

@@ -176,6 +176,11 @@ class FootModel:
     ankle_range_rad: tuple[float, float] = (math.radians(-30.0), math.radians(30.0))
     #: largest ankle torque magnitude [N m] (the OSL ankle's 168 N m in MyoSuite, scaled by mass)
     ankle_max_torque_nm: float = 168.2
+    #: MuJoCo friction cone and impedance ratio of the foot contacts: an elliptic cone with
+    #: ``impratio`` 10 makes friction ten times stiffer than the normal contact, so that the
+    #: soft contact's creep stays under the no-slip bound (docs/simulation.md)
+    mujoco_cone: str = "elliptic"
+    mujoco_impratio: float = 10.0
 
     def __post_init__(self) -> None:
         if not self.heel_x_m < self.toe_x_m:

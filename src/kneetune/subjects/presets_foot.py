@@ -58,19 +58,24 @@ CONTACT_RADIUS_FRACTION = 0.02 / 1.75  #: contact sphere radius / height
 #: The intact ankle's impedance FSM at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad):
 #: stance dorsiflexion stiffness 4.3 N m/rad/kg (human quasi-stiffness in controlled
 #: dorsiflexion is of the order of 0.07-0.1 N m/deg/kg), push-off towards 15 deg of
-#: plantarflexion in late stance; in swing the foot is pulled up (20 deg of dorsiflexion in early
-#: swing, for toe clearance: with 30 N m/rad and 0 deg the toe scuffed right after toe-off) and
-#: held at 5 deg in late swing.  Chosen by hand so that the walker walks, not tuned.
+#: plantarflexion in late stance; in swing the foot is held at 5 deg of dorsiflexion, stiffly
+#: enough for toe clearance (with 30 N m/rad at 0 deg the toe scuffed right after toe-off).
+#: Chosen by hand so that the walker walks, not tuned.
 INTACT_ANKLE = AnkleImpedance((
     (300.0, 3.0, 0.0),
     (250.0, 3.0, math.radians(-15.0)),
-    (120.0, 2.0, math.radians(20.0)),
+    (120.0, 2.0, math.radians(5.0)),
     (120.0, 2.0, math.radians(5.0)),
 ))
 INTACT_ANKLE_TRANSITIONS = AnkleTransitions(math.radians(6.0), 0.25, 0.15)
 #: MuJoCo contact of the heel and toe spheres: time constant 4 ms, damping ratio 1.5 (the
 #: point-footed walker's 2 ms, 1.0 bounced the 2-cm spheres off the floor at heel strike)
 FOOT_SOLREF = (0.004, 1.5)
+#: Both FSMs (knees and ankles) run at 900 Hz, one physics step per tick: at 300 Hz the
+#: tick-quantised phase switches left a cycle-to-cycle sd of 0.12-0.17 deg in the peaks and
+#: 5-7 mm of slip; at 900 Hz 0.07-0.12 deg and 2-4 mm (a powered prosthesis' controller runs at
+#: 0.5-1 kHz: the Open-Source Leg's loop at 1 kHz held 997 Hz, shared/reference/simulation-notes.md).
+FOOT_CONTROL_RATE_HZ = 900.0
 
 
 #: The knee's nominal impedance at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad), per phase
@@ -80,12 +85,14 @@ FOOT_SOLREF = (0.004, 1.5)
 #: the stance knee onto its extension stop, and a knee that rests on a hard stop in one stance
 #: and not in the other is what let the walker limp (two mirror-image limit cycles: STF 13 vs
 #: 23 deg, STE -1.5 vs 8 deg); STE theta_e +6 deg keeps both stance knees off the stop, and the
-#: two knees agree within 0.01 deg (docs/simulation.md, "The footed adult").
+#: two knees agree within 0.01 deg (docs/simulation.md, "The footed adult").  SWF theta_e 50 deg
+#: (was 38.9) and SWE theta_e -2 deg (was +1.5) bring the swing peak and the knee at heel strike
+#: towards the normative adult's (knee RMS 9.0 -> 6.2 deg).
 FOOT_KNEE_NOMINAL = (
     (93.6094, 23.0595, 0.325837),  # STF
     (307.508, 82.7452, math.radians(6.0)),  # STE
-    (31.0522, 2.33684, 0.679609),  # SWF
-    (443.243, 49.3208, 0.0258187),  # SWE
+    (31.0522, 2.33684, math.radians(50.0)),  # SWF
+    (443.243, 49.3208, math.radians(-2.0)),  # SWE
 )
 
 
@@ -151,5 +158,6 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         contact=dataclasses.replace(ContactModel(), friction=friction, hc_static_friction=friction,
                                     mujoco_solref=FOOT_SOLREF),
         foot=foot,
+        control_rate_hz=FOOT_CONTROL_RATE_HZ,
         description=f"footed adult, {mass_kg:g} kg, {height_m:g} m, {kind}",
     )
