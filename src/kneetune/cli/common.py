@@ -17,7 +17,9 @@ from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 EXIT_USAGE = 2
 
 #: the subject presets as CLI choices (the same names as ``kneetune.subjects.SUBJECT_NAMES``; a test checks it)
-SubjectName = Literal["tutorial", "adult", "adult-foot", "adult-foot-symmetric"]
+SubjectName = Literal["tutorial", "adult"]
+#: every preset, the footed walkers included (``SUBJECT_NAMES + FOOTED_SUBJECT_NAMES``; a test checks it)
+AnySubjectName = Literal["tutorial", "adult", "adult-foot", "adult-foot-symmetric"]
 SUBJECT_HELP = "Subject preset: tutorial (the papers' 1-kg walker) or adult (Winter's anthropometry)."
 MASS_HELP = "Adult body mass in kg (default 70)."
 HEIGHT_HELP = "Adult height in m (default 1.75)."

@@ -6,7 +6,9 @@ from typing import Annotated
 
 import typer
 
-from kneetune.cli.common import SUBJECT_HELP, HeightM, MassKg, SubjectName, print_json, user_errors
+from kneetune.cli.common import SUBJECT_HELP, AnySubjectName, HeightM, MassKg, print_json, user_errors
+
+ANY_SUBJECT_HELP = SUBJECT_HELP[:-1] + ", or the footed adult-foot, adult-foot-symmetric (MuJoCo)."
 from kneetune.sim.registry import BackendName
 
 BACKEND_HELP = "Physics engine the cycles are simulated on."
@@ -22,7 +24,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 @subject_app.command("show")
 def show(
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     mass_kg: MassKg = None,
     height_m: HeightM = None,
 ) -> None:
@@ -45,7 +47,7 @@ def show(
 
 @subject_app.command("search")
 def search(
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
     seed: Annotated[int, typer.Option(min=0, help="Seed of the evolution strategy's random draws.")] = 0,
     generations: Annotated[
@@ -86,7 +88,7 @@ def search(
 
 @subject_app.command("ranges")
 def ranges(
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
 ) -> None:
     """One-parameter-at-a-time scan of where the nominal cycle stays clean (Markdown table)."""

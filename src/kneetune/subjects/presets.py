@@ -29,9 +29,9 @@ from kneetune.subjects.model import (
     Subject,
 )
 
-SUBJECT_NAMES: tuple[str, ...] = ("tutorial", "adult", "adult-foot", "adult-foot-symmetric")
-#: presets that take --mass-kg and --height-m
-SIZED_SUBJECTS: tuple[str, ...] = ("adult", "adult-foot", "adult-foot-symmetric")
+SUBJECT_NAMES: tuple[str, ...] = ("tutorial", "adult")
+#: the footed walkers (kneetune.subjects.presets_foot; MuJoCo only so far, opt-in: docs/simulation.md)
+FOOTED_SUBJECT_NAMES: tuple[str, ...] = ("adult-foot", "adult-foot-symmetric")
 
 #: Winter's segment fractions (mass of body mass, length of height).
 WINTER_THIGH = (0.100, 0.245)
@@ -180,4 +180,4 @@ def make_subject(name: str, *, mass_kg: float | None = None, height_m: float | N
 
         return adult_foot(70.0 if mass_kg is None else mass_kg, 1.75 if height_m is None else height_m,
                           symmetric=name == "adult-foot-symmetric")
-    raise ValueError(f"unknown subject {name!r}; expected one of {', '.join(SUBJECT_NAMES)}")
+    raise ValueError(f"unknown subject {name!r}; expected one of {', '.join(SUBJECT_NAMES + FOOTED_SUBJECT_NAMES)}")

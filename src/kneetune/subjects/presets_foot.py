@@ -1,8 +1,13 @@
 """The footed adult walker (ankles and feet, :mod:`kneetune.subjects.foot`).
 
 ``adult_foot(mass_kg, height_m)`` is the amputee: the right shank and foot
-are the Open-Source Leg's (masses from myo-sim 0.2.3), its ankle runs the
-OSL's ankle defaults, the left leg is Winter's with an intact ankle FSM.
+are the Open-Source Leg's (masses from myo-sim 0.2.3), the left leg is
+Winter's; both ankles run the intact ankle FSM (:data:`INTACT_ANKLE`) by
+default.  ``prosthetic_ankle="osl"`` runs the OSL's ankle defaults on the
+right instead (:data:`kneetune.subjects.foot.OSL_ANKLE`): measured, that
+walker falls within the first stance (1.05 s, MuJoCo): the OSL's early-stance
+19.9 N m/rad cannot hold a 70 kg walker whose hips follow a clock (ten times
+the OSL's gains: a fall after 16 cycles), so it is not the default.
 ``symmetric=True`` gives both legs the intact segments and the intact ankle
 controller: the walker on which a limp (a difference between the two knees
 at equal knee impedance) can only come from the dynamics.
@@ -96,8 +101,11 @@ FOOT_KNEE_NOMINAL = (
 )
 
 
+PROSTHETIC_ANKLES: tuple[str, ...] = ("intact", "osl")
+
+
 def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool = False,
-               friction: float = 0.8, name: str = "") -> Subject:
+               friction: float = 0.8, prosthetic_ankle: str = "intact", name: str = "") -> Subject:
     """The footed anthropometric adult (see the module docstring)."""
     lo, hi = ADULT_MASS_RANGE_KG
     if not (math.isfinite(mass_kg) and lo <= mass_kg <= hi):
@@ -105,6 +113,8 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
     lo, hi = ADULT_HEIGHT_RANGE_M
     if not (math.isfinite(height_m) and lo <= height_m <= hi):
         raise ValueError(f"--height-m {height_m:g} is outside the supported range [{lo:g}, {hi:g}] m")
+    if prosthetic_ankle not in PROSTHETIC_ANKLES:
+        raise ValueError(f"prosthetic ankle {prosthetic_ankle!r} is not one of {', '.join(PROSTHETIC_ANKLES)}")
     if not 0.6 <= friction <= 1.0:
         raise ValueError(f"friction {friction:g} is outside the shoe-on-floor range [0.6, 1.0]")
     r_m, r_l = mass_kg / 70.0, height_m / 1.75
@@ -118,7 +128,8 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
     com_x = (HEEL_FRACTION + 0.5) * foot_len
     foot_body = Body(m_foot, com_x, -0.5 * ankle_h, m_foot * (WINTER_FOOT_GYRATION * foot_len) ** 2)
     intact = AnkleController(INTACT_ANKLE.scaled(k_scale, b_scale), INTACT_ANKLE_TRANSITIONS)
-    prosthetic = intact if symmetric else AnkleController(OSL_ANKLE.scaled(k_scale, b_scale), OSL_ANKLE_TRANSITIONS)
+    prosthetic = (AnkleController(OSL_ANKLE.scaled(k_scale, b_scale), OSL_ANKLE_TRANSITIONS)
+                  if prosthetic_ankle == "osl" and not symmetric else intact)
     foot = FootModel(
         foot=foot_body,
         prosthetic_shank=None if symmetric else osl_shank(ls),
@@ -138,7 +149,7 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
     arr[:, 0] *= k_scale
     arr[:, 1] *= b_scale
     nominal = Impedance.from_array(arr)
-    kind = "symmetric" if symmetric else "amputee (OSL shank, foot and ankle on the right)"
+    kind = "symmetric" if symmetric else f"amputee (OSL shank and foot on the right, {prosthetic_ankle} ankle FSM)"
     return Subject(
         name=name or ("adult-foot-symmetric" if symmetric else "adult-foot"),
         pelvis=Segment(WINTER_HAT * mass_kg, 0.2),

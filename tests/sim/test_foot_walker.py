@@ -1,0 +1,198 @@
+"""The footed adult walker: model, ankle FSM, both loops bit-identical, and its gait in continuous walking."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from functools import cache
+
+import numpy as np
+import pytest
+
+from kneetune.cli.common import AnySubjectName
+from kneetune.sim import compiled
+from kneetune.sim.ankle import EARLY_STANCE, EARLY_SWING, LATE_STANCE, LATE_SWING, AnkleFsm
+from kneetune.sim.registry import make_physics, make_simulator
+from kneetune.sim.runner import run_episode
+from kneetune.subjects import make_subject
+from kneetune.subjects.continuous_gait import ContinuousWalk, gait_measures, perturbed, walk_from_start
+from kneetune.subjects.foot import AnkleController, AnkleImpedance, AnkleTransitions
+from kneetune.subjects.normative_adult import KNEE_DEG, PERCENT, rms_deg
+from kneetune.subjects.presets import FOOTED_SUBJECT_NAMES, SUBJECT_NAMES
+from tests.conftest import require_backend
+
+G = 9.80665
+
+
+def test_cli_choices_list_every_preset() -> None:
+    assert typing.get_args(AnySubjectName) == SUBJECT_NAMES + FOOTED_SUBJECT_NAMES
+
+
+@pytest.mark.parametrize("name", FOOTED_SUBJECT_NAMES)
+def test_model_masses_and_joints(name: str) -> None:
+    require_backend("mujoco")
+    s = make_subject(name, mass_kg=80.0, height_m=1.85)
+    phys = make_physics("mujoco", s)
+    m = phys.model
+    assert float(m.body_mass.sum()) == pytest.approx(s.body_mass_kg, rel=1e-9)
+    assert m.nu == 6 and m.nq == 8
+    for j in ("r_ankle", "l_ankle"):
+        lo, hi = m.jnt_range[m.joint(j).id]
+        assert (lo, hi) == pytest.approx((math.radians(-30), math.radians(30)))
+    foot = s.foot
+    assert foot is not None
+    # Winter: foot 1.45 % of body mass; the prosthetic side carries the OSL's 4.05 kg shank in the amputee
+    assert foot.foot.mass_kg == pytest.approx(0.0145 * 80.0)
+    shank_r = m.body_mass[m.body("r_shank").id]
+    shank_l = m.body_mass[m.body("l_shank").id]
+    if foot.symmetric:
+        assert shank_r == shank_l
+    else:
+        assert shank_r == pytest.approx(2.2455 + 0.0629248 + 1.739)
+        assert shank_l == pytest.approx(0.0465 * 80.0)
+
+
+def test_feet_geometry_is_the_old_formula_without_feet() -> None:
+    s = make_subject("adult")
+    hip, knee = np.array([0.3, -0.2]), np.array([0.1, 0.5])
+    old = s.thigh.length_m * np.cos(hip) + s.shank.length_m * np.cos(hip - knee) + s.contact.sphere_radius_m
+    assert np.array_equal(s.feet_below_hip_m(hip, knee), old)
+    f = make_subject("adult-foot-symmetric")
+    # upright leg: the sole is the ankle height below the shank's end
+    assert f.foot_height_below_hip_m(0.0, 0.0) == pytest.approx(f.leg_length_m)
+
+
+def test_ankle_fsm_phases_and_torque() -> None:
+    imp = AnkleImpedance(((100.0, 1.0, 0.0), (200.0, 2.0, -0.2), (50.0, 0.5, 0.1), (40.0, 0.4, 0.05)))
+    tr = AnkleTransitions(push_off_dorsiflexion_rad=0.1, load_on_fraction=0.25, load_off_fraction=0.15,
+                          swing_knee_rad=math.radians(50), swing_knee_rate_rad_per_s=math.radians(3))
+    fsm = AnkleFsm(AnkleController(imp, tr), body_weight_n=700.0, max_torque_nm=60.0)
+    assert fsm.update(0.05, 0.0, 600.0, 0.2, 0.0) == pytest.approx(-5.0) and fsm.phase == EARLY_STANCE
+    assert fsm.update(0.12, 0.0, 100.0, 0.2, 0.0) == pytest.approx(-12.0) and fsm.phase == EARLY_STANCE  # unloaded
+    assert fsm.update(0.12, 0.5, 600.0, 0.2, 0.0) == -60.0 and fsm.phase == LATE_STANCE  # clipped at 60 N m
+    assert fsm.phase == LATE_STANCE and fsm.update(0.0, 0.0, 110.0, 0.5, 3.0) == pytest.approx(-(200 * 0.2))
+    assert fsm.phase == LATE_STANCE  # 110 N > 0.15 BW = 105 N
+    fsm.update(0.0, 0.0, 100.0, 0.5, 3.0)
+    assert fsm.phase == EARLY_SWING
+    fsm.update(0.0, 0.0, 0.0, 0.6, 3.0)  # knee still flexing fast and below 50 deg
+    assert fsm.phase == EARLY_SWING
+    fsm.update(0.0, 0.0, 0.0, 0.9, 3.0)  # past 50 deg
+    assert fsm.phase == LATE_SWING
+    fsm.update(0.0, 0.0, 0.4, 0.1, -1.0)
+    assert fsm.phase == LATE_SWING
+    fsm.update(0.0, 0.0, 0.6, 0.1, -1.0)  # heel strike
+    assert fsm.phase == EARLY_STANCE
+    with pytest.raises(ValueError, match="non-finite ankle torque"):
+        fsm.update(math.nan, 0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("name", FOOTED_SUBJECT_NAMES)
+def test_compiled_loop_is_bit_identical(name: str) -> None:
+    require_backend("mujoco")
+    if not compiled.compiled_backend().available:
+        pytest.skip(compiled.compiled_backend().description)
+    s = make_subject(name)
+    traces = {}
+    for loop in ("python", "compiled"):
+        phys = make_physics("mujoco", s)
+        ep = run_episode(phys, s, s.nominal_impedance, complete_cycles=4, t_max_s=8.0, loop=loop)
+        assert not ep.fell, ep.fall_reason
+        traces[loop] = (ep.trace, phys.snapshot())  # type: ignore[attr-defined]
+    (a, sa), (b, sb) = traces["python"], traces["compiled"]
+    for f in dataclasses.fields(a):
+        assert np.array_equal(getattr(a, f.name), getattr(b, f.name)), f.name
+    assert np.array_equal(sa.state, sb.state) and sa.ankle_phase == sb.ankle_phase
+
+
+def test_heel_strike_start_restores_ankles() -> None:
+    """Episodic evaluations from the nominal heel strike repeat bit for bit (the ankle phases are
+    part of the snapshot), on both loops."""
+    require_backend("mujoco")
+    s = make_subject("adult-foot-symmetric")
+    res = {}
+    for loop in ("python", "compiled"):
+        if loop == "compiled" and not compiled.compiled_backend().available:
+            continue
+        sim = make_simulator("mujoco", s, loop=loop)  # type: ignore[arg-type]
+        r1, r2 = sim.walk(s.nominal_impedance), sim.walk(s.nominal_impedance)
+        assert not r1.fell and r1.cycles
+        assert r1.cycles[0].to_dict() == r2.cycles[0].to_dict()
+        res[loop] = r1.cycles[0].to_dict()
+    if len(res) == 2:
+        assert res["python"] == res["compiled"]
+
+
+@cache
+def _walk(seed: int, cycles: int = 40) -> ContinuousWalk:
+    s = make_subject("adult-foot-symmetric")
+    start = s if seed == 0 else perturbed(s, np.random.default_rng(seed))
+    return walk_from_start(make_physics("mujoco", s), start, s.nominal_impedance, cycles)
+
+
+def test_no_limp_at_equal_impedance() -> None:
+    """Equal segments, equal impedance: the two knees' peaks agree within 0.5 deg and their phase
+    durations within 1 % of the cycle (cycles 20-40), and the walk is regular."""
+    require_backend("mujoco")
+    w = _walk(0)
+    assert not w.fell and w.cycles == 40, w.fall_reason
+    m = gait_measures(w.window(20))
+    assert m.limp_peak_deg < 0.5
+    assert m.limp_duration_pct < 1.0
+    assert m.jitter_sd_deg < 0.3
+
+
+def test_perturbed_starts_reach_one_gait() -> None:
+    require_backend("mujoco")
+    means = []
+    for seed in (0, 1, 2):
+        w = _walk(seed)
+        assert not w.fell and w.cycles == 40, w.fall_reason
+        means.append(gait_measures(w.window(20)).mean_peak_deg)
+    spread = np.ptp(np.stack(means), axis=0).max()
+    assert spread < 0.2
+
+
+def test_the_point_footed_adult_limps_where_the_footed_one_does_not() -> None:
+    """The measure can fail: on the point-footed adult's own contact the same measure finds its limp."""
+    require_backend("mujoco")
+    s = make_subject("adult")
+    w = walk_from_start(make_physics("mujoco", s), s, s.nominal_impedance, 40)
+    assert gait_measures(w.window(20)).limp_peak_deg > 1.0
+
+
+def test_slip_probe() -> None:
+    require_backend("mujoco")
+    from kneetune.sim.foot_probe import ProbedFootPhysics
+
+    s = make_subject("adult-foot-symmetric")
+    phys = ProbedFootPhysics(s)
+    w = walk_from_start(phys, s, s.nominal_impedance, 12)
+    assert not w.fell
+    rec = phys.record()
+    slips = rec.slips_m(t_from_s=3.0)
+    assert slips.size >= 4 * 8  # every sphere touches once per cycle at least
+    assert slips.max() < 0.005
+    # a foot that slides registers: the same walk on (nearly) frictionless ice slips further
+    ice = dataclasses.replace(s, contact=dataclasses.replace(s.contact, friction=0.05))
+    p2 = ProbedFootPhysics(ice)
+    walk_from_start(p2, ice, ice.nominal_impedance, 3)
+    assert p2.record().slips_m().max() > 0.005
+
+
+def test_normative_rms() -> None:
+    assert rms_deg(PERCENT, KNEE_DEG, "knee") == 0.0
+    assert rms_deg(PERCENT, KNEE_DEG + 2.0, "knee") == pytest.approx(2.0)
+
+
+def test_bad_sizes_and_options() -> None:
+    with pytest.raises(ValueError, match="--mass-kg 30"):
+        make_subject("adult-foot", mass_kg=30.0)
+    from kneetune.subjects.presets_foot import adult_foot
+
+    with pytest.raises(ValueError, match="friction 0.3"):
+        adult_foot(friction=0.3)
+    with pytest.raises(ValueError, match="prosthetic ankle 'spring'"):
+        adult_foot(prosthetic_ankle="spring")
+    with pytest.raises(ValueError, match="mujoco only"):
+        make_physics("opensim", make_subject("adult-foot"))
