@@ -56,6 +56,8 @@ def search(
     json_out: Annotated[
         bool, typer.Option("--json", help="Print one JSON object (cost, evaluations, impedance, history).")
     ] = False,
+    sigma_log: Annotated[float, typer.Option(min=0.01, max=1.0, help="Initial step of log K and log B.")] = 0.3,
+    sigma_rad: Annotated[float, typer.Option(min=0.001, max=0.5, help="Initial step of theta_e [rad].")] = 0.08,
     cost: Annotated[
         str, typer.Option(help="episodic (a clean, robust cycle from the heel strike) or continuous (a long "
                                "walk from the hand-set state: human-like, no limp, regular, one gait; mujoco)")
@@ -76,7 +78,7 @@ def search(
         if cost == "continuous" and backend != "mujoco":
             raise ValueError("--cost continuous runs on --backend mujoco")
     res = search_operating_point(lambda sub: make_simulator(backend, sub), s, start=s.nominal_impedance,
-                                 seed=seed, generations=generations,
+                                 seed=seed, generations=generations, sigma_log=sigma_log, sigma_rad=sigma_rad,
                                  cost=continuous_cost if cost == "continuous" else None)
     if json_out:
         print_json({"cost": res.cost, "evaluations": res.evaluations, "impedance": res.impedance.to_dict(),

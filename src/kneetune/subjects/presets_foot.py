@@ -92,12 +92,16 @@ FOOT_CONTROL_RATE_HZ = 900.0
 #: 23 deg, STE -1.5 vs 8 deg); STE theta_e +6 deg keeps both stance knees off the stop, and the
 #: two knees agree within 0.01 deg (docs/simulation.md, "The footed adult").  SWF theta_e 50 deg
 #: (was 38.9) and SWE theta_e -2 deg (was +1.5) bring the swing peak and the knee at heel strike
-#: towards the normative adult's (knee RMS 9.0 -> 6.2 deg).
+#: towards the normative adult's (knee RMS 9.0 -> 6.3 deg).  From there ``kneetune subject search
+#: --subject adult-foot-symmetric --cost continuous`` (an evolution strategy of 12 generations of 16,
+#: seed 0, sigma 0.15 in log K and B and 0.04 rad in theta_e: ``search_operating_point`` with
+#: :func:`~kneetune.subjects.continuous_gait.continuous_cost`) gave this table: cost 40.0 -> 25.0,
+#: knee RMS 6.3 -> 5.0 deg, limp 0.003 deg.
 FOOT_KNEE_NOMINAL = (
-    (93.6094, 23.0595, 0.325837),  # STF
-    (307.508, 82.7452, math.radians(6.0)),  # STE
-    (31.0522, 2.33684, math.radians(50.0)),  # SWF
-    (443.243, 49.3208, math.radians(-2.0)),  # SWE
+    (81.9743, 28.8204, math.radians(18.6315)),  # STF
+    (201.131, 88.0578, math.radians(4.36630)),  # STE
+    (31.3908, 1.55437, math.radians(49.0971)),  # SWF
+    (415.392, 53.1915, math.radians(-7.26632)),  # SWE
 )
 
 
