@@ -196,3 +196,26 @@ def test_bad_sizes_and_options() -> None:
         adult_foot(prosthetic_ankle="spring")
     with pytest.raises(ValueError, match="mujoco only"):
         make_physics("opensim", make_subject("adult-foot"))
+
+
+@pytest.mark.parametrize("name", FOOTED_SUBJECT_NAMES)
+def test_each_single_parameter_edge_of_the_admissible_box_walks_cleanly(name: str) -> None:
+    """The footed box (FOOT_RANGE) lies inside the one-parameter clean intervals of
+    ``kneetune subject ranges --subject adult-foot-symmetric``: every edge walks a clean cycle."""
+    require_backend("mujoco")
+    from kneetune.sim.clean import clean_cycle_violations
+
+    s = make_subject(name)
+    sim = make_simulator("mujoco", s)
+    lo, hi = s.impedance_range.low(), s.impedance_range.high()
+    base = s.nominal_impedance.to_array()
+    bad = []
+    for i in range(4):
+        for j in range(3):
+            for edge in (lo[i, j], hi[i, j]):
+                arr = base.copy()
+                arr[i, j] = edge
+                res = sim.walk(type(s.nominal_impedance).from_array(arr))
+                if res.fell or not res.cycles or clean_cycle_violations(res.cycles[0].prosthetic):
+                    bad.append((i, j, edge, res.fall_reason))
+    assert bad == []

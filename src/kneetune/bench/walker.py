@@ -158,8 +158,8 @@ def bench_walker(*, cycles: int = 500, states: int = 10, grid_cycles: int = 60, 
                  seed: int = 0, figure: Path | None = None, subject: str = SUBJECT,
                  grid: bool = True) -> dict[str, Any]:
     """Every figure of ``kneetune bench walker`` (see the module docstring)."""
-    from kneetune.subjects.normative_adult import PERCENT, curves, rms_deg
     from kneetune.sim.registry import make_physics
+    from kneetune.subjects.normative_adult import PERCENT, curves, rms_deg
 
     rng = np.random.default_rng(seed)
     ref = make_subject(subject)

@@ -16,11 +16,13 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 def bench_walker_cmd(
     cycles: Annotated[int, typer.Option(min=30, max=5000, help="Cycles of each reference-person walk.")] = 500,
     states: Annotated[int, typer.Option(min=1, max=100, help="Perturbed initial states of the reference person.")] = 10,
-    grid_cycles: Annotated[int, typer.Option(min=30, max=5000, help="Cycles of each grid walk (mass x height x pace).")] = 60,
+    grid_cycles: Annotated[
+        int, typer.Option(min=30, max=5000, help="Cycles of each grid walk (mass x height x pace).")] = 60,
     settle: Annotated[int, typer.Option(min=0, max=1000, help="Cycles left out at the start of every walk.")] = 20,
     grid: Annotated[bool, typer.Option(help="Walk the grid of 9 people x 5 paces.")] = True,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the perturbed initial states.")] = 0,
-    figure: Annotated[Path | None, typer.Option(help="Write the joint curves against the normative ones (PNG).")] = None,
+    figure: Annotated[
+        Path | None, typer.Option(help="Write the joint curves against the normative ones (PNG).")] = None,
     out: Annotated[Path, typer.Option(help="Benchmarks file to update (its other sections are kept).")] = Path(
         "BENCHMARKS.md"),
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,

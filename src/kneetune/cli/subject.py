@@ -7,9 +7,9 @@ from typing import Annotated
 import typer
 
 from kneetune.cli.common import SUBJECT_HELP, AnySubjectName, HeightM, MassKg, print_json, user_errors
+from kneetune.sim.registry import BackendName
 
 ANY_SUBJECT_HELP = SUBJECT_HELP[:-1] + ", or the footed adult-foot, adult-foot-symmetric (MuJoCo)."
-from kneetune.sim.registry import BackendName
 
 BACKEND_HELP = "Physics engine the cycles are simulated on."
 
@@ -66,9 +66,8 @@ def search(
     """Evolution-strategy search of a clean, robust nominal impedance (starts at the preset's)."""
     from kneetune.sim.registry import make_simulator, require_backend
     from kneetune.subjects import make_subject
-    from kneetune.subjects.operating_point import describe, search_operating_point
-
     from kneetune.subjects.continuous_gait import continuous_cost
+    from kneetune.subjects.operating_point import describe, search_operating_point
 
     with user_errors():
         require_backend(backend)

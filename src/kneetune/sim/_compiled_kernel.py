@@ -145,10 +145,10 @@ def _ankle_py(k: int, ankle: float, rate: float, force: float, knee: float, knee
     if leave:
         p = (p + 1) % 4
         ist[I_ANKLE + k] = p
-    torque = -(gains[2 + k, p, 0] * (ankle - gains[2 + k, p, 2]) + gains[2 + k, p, 1] * rate)
+    torque: float = -(gains[2 + k, p, 0] * (ankle - gains[2 + k, p, 2]) + gains[2 + k, p, 1] * rate)
     if not math.isfinite(torque):
         return torque
-    m = par[P_A_MAX]
+    m: float = par[P_A_MAX]
     return m if torque > m else (-m if torque < -m else torque)
 
 

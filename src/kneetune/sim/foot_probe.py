@@ -48,7 +48,8 @@ class FootRecord:
                     if self.t_s[start] >= t_from_s:
                         out.append(float(np.sum(self.slip_velocity_m_per_s[start:i, j] * dt[start:i])))
                     start = -1
-        return np.abs(np.array(out, dtype=float))
+        slips: NDArray[np.float64] = np.abs(np.array(out, dtype=float))
+        return slips
 
 
 class ProbedFootPhysics(MujocoFootPhysics):

@@ -15,7 +15,8 @@ cost: a walk of ``cycles`` cycles from the hand-set state and one from a
 perturbed state must not fall, must walk the normative adult's knee curve
 (RMS against :mod:`kneetune.subjects.normative_adult`, both knees) with both
 knees alike (no limp), regularly (small jitter), with no phase shorter than
-``min_phase_s``, and both walks must settle on the same cycle (one gait).
+``min_phase_s`` and the swing peak inside :data:`SWF_PEAK_MARGIN_DEG`, and both
+walks must settle on the same cycle (one gait).
 """
 
 from __future__ import annotations
@@ -133,6 +134,12 @@ def gait_measures(w: ContinuousWalk) -> GaitMeasures:
     )
 
 
+#: where the search wants the swing flexion peak [deg]: 7 deg inside the clean window of
+#: :mod:`kneetune.sim.clean` (45-75 deg), whose upper edge a nominal at 72 deg nearly touched
+#: (SWF K clean only up to x1.0, theta_e only down from nominal)
+SWF_PEAK_MARGIN_DEG = (52.0, 68.0)
+
+
 def knee_rms_deg(profile_deg: Array) -> float:
     """RMS [deg] of a knee curve (101 points over the cycle) against the normative adult's."""
     from kneetune.subjects.normative_adult import rms_deg
@@ -175,6 +182,11 @@ def continuous_cost(
         means.append(m.mean_peak_deg)
         for prof in (win.prosthetic_profile_deg, win.intact_profile_deg):
             cost += (knee_rms_deg(prof.mean(axis=0)) / 2.0) ** 2
+        # the swing peak inside the clean window (45-75 deg) with a margin, so that the
+        # one-parameter clean intervals (kneetune subject ranges) extend both ways from nominal
+        lo, hi = SWF_PEAK_MARGIN_DEG
+        for swf in (m.mean_peak_deg[0, 2], m.mean_peak_deg[1, 2]):
+            cost += float(max(0.0, swf - hi) ** 2 + max(0.0, lo - swf) ** 2)
         short = np.clip(min_phase_s - np.concatenate([w.prosthetic_duration_s, w.intact_duration_s]), 0.0, None)
         cost += float(np.sum(short**2) / 0.01**2)
         cost += (m.limp_peak_deg / 0.5) ** 2 + (m.limp_duration_pct / 1.0) ** 2

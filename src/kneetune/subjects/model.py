@@ -22,8 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneetune.impedance import Impedance, ImpedanceRange
-from kneetune.subjects.foot import FootModel
 from kneetune.sim.results import GaitVariation
+from kneetune.subjects.foot import FootModel
 
 
 def _positive(name: str, value: float) -> None:

@@ -48,7 +48,6 @@ from kneetune.subjects.model import ContactModel, HipServo, HipTrajectory, Initi
 from kneetune.subjects.presets import (
     ADULT_HEIGHT_RANGE_M,
     ADULT_MASS_RANGE_KG,
-    ADULT_RANGE,
     WINTER_HAT,
     WINTER_SHANK,
     WINTER_THIGH,
@@ -98,12 +97,25 @@ FOOT_CONTROL_RATE_HZ = 900.0
 #: :func:`~kneetune.subjects.continuous_gait.continuous_cost`) gave this table: cost 40.0 -> 25.0,
 #: knee RMS 6.3 -> 5.0 deg, limp 0.003 deg.
 FOOT_KNEE_NOMINAL = (
-    (81.9743, 28.8204, math.radians(18.6315)),  # STF
-    (201.131, 88.0578, math.radians(4.36630)),  # STE
-    (31.3908, 1.55437, math.radians(49.0971)),  # SWF
-    (415.392, 53.1915, math.radians(-7.26632)),  # SWE
+    (69.0774, 31.4233, math.radians(15.936)),  # STF
+    (132.773, 115.606, math.radians(0.519524)),  # STE
+    (18.3111, 1.4636, math.radians(50.221)),  # SWF
+    (487.139, 60.8614, math.radians(-5.8819)),  # SWE
 )
 
+
+#: Admissible ranges per phase (K_lo, K_hi, B_lo, B_hi as factors of nominal, theta_e_lo,
+#: theta_e_hi as offsets in deg): inside the one-parameter clean intervals of ``kneetune subject
+#: ranges --subject adult-foot-symmetric`` (MuJoCo, heel-strike start; docs/simulation.md),
+#: rounded inwards: STF K x0.1-x5, B x0.3-x5, theta_e -30..+24; STE K x0.1-x5, B x0.2-x1.75,
+#: theta_e -30..+15; SWF K x0.1-x1.5, B x0.7-x2.5, theta_e -27..+9; SWE K x0.2-x2, B x0.5-x5,
+#: theta_e -30..+30.
+FOOT_RANGE = (
+    (0.2, 4.0, 0.4, 4.0, -24.0, 18.0),  # STF
+    (0.2, 4.0, 0.3, 1.5, -24.0, 12.0),  # STE
+    (0.2, 1.25, 0.8, 2.0, -21.0, 6.0),  # SWF
+    (0.3, 1.75, 0.6, 4.0, -24.0, 24.0),  # SWE
+)
 
 PROSTHETIC_ANKLES: tuple[str, ...] = ("intact", "osl")
 
@@ -169,7 +181,7 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         ),
         nominal_impedance=nominal,
         intact_impedance=nominal,
-        impedance_range=ImpedanceRange.relative(nominal, ADULT_RANGE),
+        impedance_range=ImpedanceRange.relative(nominal, FOOT_RANGE),
         contact=dataclasses.replace(ContactModel(), friction=friction, hc_static_friction=friction,
                                     mujoco_solref=FOOT_SOLREF),
         foot=foot,
