@@ -226,6 +226,7 @@ BY_OPTION: dict[str, Any] = {
     "--plot": lambda path: st.one_of(_output_file("--plot", ".png"), st.just(Case(("--plot", "fig.jpg"))))
     if path == ("tune",) else _output_file("--plot", ".png"),  # (walk --plot writes a PNG under any name)
     "--out": lambda path: _out(path),
+    "--figure": lambda path: _output_file("--figure", ".png"),
     "--runs-dir": lambda path: _output_dir("--runs-dir", path),
     "--config": lambda path: _file_cases("--config", "c.toml", CONFIGS),
     "--target": lambda path: _file_cases("--target", "t.toml", TARGETS),

@@ -215,7 +215,7 @@ def _figure(path: Path, pct: Array, walker: dict[str, Array], norm_pct: Array, n
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     tmp.replace(path)
 

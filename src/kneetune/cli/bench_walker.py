@@ -19,7 +19,8 @@ def bench_walker_cmd(
     grid_cycles: Annotated[
         int, typer.Option(min=30, max=5000, help="Cycles of each grid walk (mass x height x pace).")] = 60,
     settle: Annotated[int, typer.Option(min=0, max=1000, help="Cycles left out at the start of every walk.")] = 20,
-    grid: Annotated[bool, typer.Option(help="Walk the grid of 9 people x 5 paces.")] = True,
+    reference_only: Annotated[
+        bool, typer.Option(help="Walk the reference person only (no grid of 9 people x 5 paces).")] = False,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the perturbed initial states.")] = 0,
     figure: Annotated[
         Path | None, typer.Option(help="Write the joint curves against the normative ones (PNG).")] = None,
@@ -33,13 +34,14 @@ def bench_walker_cmd(
     from kneetune.report.benchmarks_md import section_preamble, update_section
 
     output_file(out, "--out", readable=True)
+    output_file(figure, "--figure")
     if settle + 2 > min(cycles, grid_cycles):
         fail(f"--settle {settle} leaves fewer than 2 cycles of --cycles {cycles} / --grid-cycles {grid_cycles}")
     with user_errors():
         result = bench_walker(cycles=cycles, states=states, grid_cycles=grid_cycles, settle=settle, seed=seed,
-                              figure=figure, grid=grid)
+                              figure=figure, grid=not reference_only)
     command = (f"kneetune bench walker --cycles {cycles} --states {states} --grid-cycles {grid_cycles} "
-               f"--settle {settle} --seed {seed}" + ("" if grid else " --no-grid"))
+               f"--settle {settle} --seed {seed}" + (" --reference-only" if reference_only else ""))
     update_section(out, "walker", "## Footed walker (continuous walking)\n\n" + section_preamble(command)
                    + "\n" + describe(result) + "\n")
     if json_out:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -57,10 +57,11 @@ def search(
         bool, typer.Option("--json", help="Print one JSON object (cost, evaluations, impedance, history).")
     ] = False,
     sigma_log: Annotated[float, typer.Option(min=0.01, max=1.0, help="Initial step of log K and log B.")] = 0.3,
-    sigma_rad: Annotated[float, typer.Option(min=0.001, max=0.5, help="Initial step of theta_e [rad].")] = 0.08,
+    sigma_rad: Annotated[float, typer.Option(min=0.001, max=0.5, help="Initial step of theta_e, in rad.")] = 0.08,
     cost: Annotated[
-        str, typer.Option(help="episodic (a clean, robust cycle from the heel strike) or continuous (a long "
-                               "walk from the hand-set state: human-like, no limp, regular, one gait; mujoco)")
+        Literal["episodic", "continuous"],
+        typer.Option(help="episodic (a clean, robust cycle from the heel strike) or continuous (a long walk "
+                          "from the hand-set state: human-like, no limp, regular, one gait; mujoco)")
     ] = "episodic",
 ) -> None:
     """Evolution-strategy search of a clean, robust nominal impedance (starts at the preset's)."""
@@ -72,8 +73,6 @@ def search(
     with user_errors():
         require_backend(backend)
         s = make_subject(subject)
-        if cost not in ("episodic", "continuous"):
-            raise ValueError(f"--cost {cost!r} is not one of episodic, continuous")
         if cost == "continuous" and backend != "mujoco":
             raise ValueError("--cost continuous runs on --backend mujoco")
     res = search_operating_point(lambda sub: make_simulator(backend, sub), s, start=s.nominal_impedance,
