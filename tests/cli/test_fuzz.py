@@ -228,6 +228,7 @@ BY_OPTION: dict[str, Any] = {
     "--out": lambda path: _out(path),
     "--render": lambda path: _output_file("--render", ".png"),
     "--run": lambda path: st.sampled_from([Case(("--run", "missing-run")), Case(("--run", "empty"), dirs=("empty",))]),
+    "--figure": lambda path: _output_file("--figure", ".png"),
     "--runs-dir": lambda path: _output_dir("--runs-dir", path),
     "--config": lambda path: _file_cases("--config", "c.toml", CONFIGS),
     "--target": lambda path: _file_cases("--target", "t.toml", TARGETS),

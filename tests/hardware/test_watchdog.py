@@ -26,6 +26,7 @@ from kneetune.hardware.plant import (
 )
 from kneetune.hardware.shm import (
     EVENT_WATCHDOG,
+    S_DUE,
     S_HEARTBEAT,
     S_LAST_GOOD,
     S_STATE,
@@ -91,7 +92,12 @@ def _session(tmp_path: Path) -> tuple[Status, object]:
 
 
 def _spec(tmp_path: Path, pid: int, timeout_ticks: int = 90) -> WatchdogSpec:
-    return WatchdogSpec(str(tmp_path), RATE, timeout_ticks, pid, 99.37, 3.18, 41.5, True)
+    """The watchdog's deadline is wall time in seconds (the session gives it 2.5 control periods); here
+    ``timeout_ticks`` periods, robust to a loaded machine.  Paced (its reaction is counted on the loop's grid),
+    no parent to watch (``parent_pid=0``: the test process is no command whose death it must outlive)."""
+    return WatchdogSpec(str(tmp_path), RATE, deadline_s=timeout_ticks * DT, control_pid=pid,
+                        safe_stiffness_nm_per_rad=99.37, safe_damping_nms_per_rad=3.18, gear_ratio=41.5,
+                        virtual=True, paced=True, parent_pid=0)
 
 
 @pytest.fixture
@@ -111,7 +117,7 @@ def test_the_watchdog_takes_the_device_and_kills_a_control_process_that_stops_ti
     st[S_STATE] = STATE_RUNNING
     st[S_LAST_GOOD] = 0.42
     st[S_HEARTBEAT] = 1000
-    st[S_WALL] = time.monotonic()
+    st[S_WALL] = st[S_DUE] = time.monotonic()
     ctx = multiprocessing.get_context("spawn")
     wd = ctx.Process(target=watchdog_main, args=(_spec(tmp_path, victim.pid),), daemon=True)
     wd.start()
@@ -119,12 +125,16 @@ def test_the_watchdog_takes_the_device_and_kills_a_control_process_that_stops_ti
         # while the heartbeat comes (every period), the watchdog leaves the device to the control process
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
+            # as the control loop does: the tick's due time on the grid, the count, then its wall time
+            st[S_DUE] = time.monotonic()
             st[S_HEARTBEAT] += 1
-            st[S_WALL] = time.monotonic()
+            st[S_WALL] = float(st[S_DUE])
             time.sleep(DT)
         assert registers[REG_OWNER] == OWNER_CONTROL and victim.poll() is None and wd.is_alive()
+        assert status.events() == []
         # the heartbeat stops: after its timeout (90 periods here, 0.3 s, robust to load) it takes over
         beat = int(st[S_HEARTBEAT])
+        last = float(st[S_WALL])
         wd.join(10.0)
         assert not wd.is_alive() and wd.exitcode == 0
         assert victim.wait(10.0) == -signal.SIGKILL
@@ -137,10 +147,16 @@ def test_the_watchdog_takes_the_device_and_kills_a_control_process_that_stops_ti
     assert u.damping_of(int(registers[REG_B_UNITS])) == pytest.approx(3.18, abs=u.damping_quantum_nms_per_rad)
     assert u.position_of(int(registers[REG_POS_COUNTS])) == pytest.approx(0.42, abs=u.position_quantum_rad)
     assert st[S_STATE] == STATE_STOPPED
-    (kind, t_s, reason, fault_tick, safe_tick), = status.events()
+    (kind, t_s, reason, fault_tick, safe_tick, wall_ms), = status.events()
     assert (kind, reason, fault_tick) == (EVENT_WATCHDOG, int(Trip.WATCHDOG), beat)
     assert t_s == pytest.approx(beat * DT)
-    assert safe_tick - fault_tick >= 90  # the reaction in periods: at least its timeout
+    # the wall time from the last tick to the safe state: past its deadline (0.3 s), well before the join's 10 s
+    assert 90 * DT * 1e3 < wall_ms < 10e3
+    # the reaction in periods of the grid: the ticks due after the last one (due at `last`) up to the safe state,
+    # at least its timeout less the tick due one period after the last
+    reaction = safe_tick - fault_tick
+    assert reaction >= 89
+    assert abs(reaction - (wall_ms * 1e-3 - DT) / DT) <= 1.0 + 1e-6
 
 
 def test_the_watchdog_leaves_a_stopped_session_alone(tmp_path: Path, victim) -> None:

@@ -37,7 +37,7 @@ def test_adult_size_limits_are_enforced():
 @pytest.mark.parametrize("name", ["tutorial", "adult"])
 def test_each_single_parameter_extreme_of_the_admissible_range_walks(name):
     """Every one-parameter change to an edge of the admissible box still walks
-    (no fall); this is how the box was derived (subjects/feasibility.py)."""
+    (no fall); this is how the box was derived (sim/feasibility.py)."""
     s = make_subject(name)
     sim = make_simulator("mujoco", s)
     lo, hi = s.impedance_range.low(), s.impedance_range.high()

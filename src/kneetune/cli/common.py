@@ -18,6 +18,8 @@ EXIT_USAGE = 2
 
 #: the subject presets as CLI choices (the same names as ``kneetune.subjects.SUBJECT_NAMES``; a test checks it)
 SubjectName = Literal["tutorial", "adult"]
+#: every preset, the footed walkers included (``SUBJECT_NAMES + FOOTED_SUBJECT_NAMES``; a test checks it)
+AnySubjectName = Literal["tutorial", "adult", "adult-foot", "adult-foot-symmetric"]
 SUBJECT_HELP = ("Subject preset: tutorial (the papers' walker, 5 segments of 1 kg: 5 kg) or adult (Winter's "
                 "anthropometry).")
 MASS_HELP = "Adult body mass in kg (default 70)."

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
-from kneetune.cli.common import SUBJECT_HELP, HeightM, MassKg, SubjectName, print_json, user_errors
+from kneetune.cli.common import SUBJECT_HELP, AnySubjectName, HeightM, MassKg, print_json, user_errors
 from kneetune.sim.registry import BackendName
+
+ANY_SUBJECT_HELP = SUBJECT_HELP[:-1] + ", or the footed adult-foot, adult-foot-symmetric (MuJoCo)."
 
 BACKEND_HELP = "Physics engine the cycles are simulated on."
 
@@ -22,7 +24,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 @subject_app.command("show")
 def show(
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     mass_kg: MassKg = None,
     height_m: HeightM = None,
 ) -> None:
@@ -45,7 +47,7 @@ def show(
 
 @subject_app.command("search")
 def search(
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
     seed: Annotated[int, typer.Option(min=0, help="Seed of the evolution strategy's random draws.")] = 0,
     generations: Annotated[
@@ -54,8 +56,16 @@ def search(
     json_out: Annotated[
         bool, typer.Option("--json", help="Print one JSON object (cost, evaluations, impedance, history).")
     ] = False,
+    sigma_log: Annotated[float, typer.Option(min=0.01, max=1.0, help="Initial step of log K and log B.")] = 0.3,
+    sigma_rad: Annotated[float, typer.Option(min=0.001, max=0.5, help="Initial step of theta_e, in rad.")] = 0.08,
+    cost: Annotated[
+        Literal["episodic", "continuous"],
+        typer.Option(help="episodic (a clean, robust cycle from the heel strike) or continuous (a long walk "
+                          "from the hand-set state: human-like, no limp, regular, one gait; mujoco)")
+    ] = "episodic",
 ) -> None:
     """Evolution-strategy search of a clean, robust nominal impedance (starts at the preset's)."""
+    from kneetune.sim.continuous_gait import continuous_cost
     from kneetune.sim.operating_point import describe, search_operating_point
     from kneetune.sim.registry import make_simulator, require_backend
     from kneetune.subjects import make_subject
@@ -63,8 +73,11 @@ def search(
     with user_errors():
         require_backend(backend)
         s = make_subject(subject)
+        if cost == "continuous" and backend != "mujoco":
+            raise ValueError("--cost continuous runs on --backend mujoco")
     res = search_operating_point(lambda sub: make_simulator(backend, sub), s, start=s.nominal_impedance,
-                                 seed=seed, generations=generations)
+                                 seed=seed, generations=generations, sigma_log=sigma_log, sigma_rad=sigma_rad,
+                                 cost=continuous_cost if cost == "continuous" else None)
     if json_out:
         print_json({"cost": res.cost, "evaluations": res.evaluations, "impedance": res.impedance.to_dict(),
                     "history": list(res.history)})
@@ -75,7 +88,7 @@ def search(
 
 @subject_app.command("ranges")
 def ranges(
-    subject: Annotated[SubjectName, typer.Option(help=SUBJECT_HELP)] = "tutorial",
+    subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
 ) -> None:
     """One-parameter-at-a-time scan of where the nominal cycle stays clean (Markdown table)."""

@@ -33,6 +33,9 @@ class EngineSpec:
     physics: str | None
     """``"module:Class"`` of its :class:`~kneetune.sim.physics.Physics` (``Class(subject)``), for the
     shared walking loop; None for an engine that is a whole simulator (:attr:`simulator`)."""
+    footed_physics: str | None = None
+    """``"module:Class"`` of its Physics for a subject with ankles and feet (``Subject.foot``); None:
+    the engine has no model of the footed walker yet."""
     simulator: str | None = None
     """``"module:function"`` building a whole simulator with its own loop and model
     (``function(name, subject, start=...)``), e.g. MyoSuite's OSL model; None: the shared loop."""
@@ -40,12 +43,13 @@ class EngineSpec:
 
 #: name -> engine, in the order ``--backend`` lists them (the first is the default)
 ENGINES: dict[str, EngineSpec] = {
-    "mujoco": EngineSpec("mujoco", "mujoco", None, "kneetune.sim.mujoco_backend:MujocoPhysics"),
+    "mujoco": EngineSpec("mujoco", "mujoco", None, "kneetune.sim.mujoco_backend:MujocoPhysics",
+                         footed_physics="kneetune.sim.mujoco_foot:MujocoFootPhysics"),
     "opensim": EngineSpec("opensim", "opensim", "opensim", "kneetune.sim.opensim_backend:OpenSimPhysics"),
     "myosuite": EngineSpec("myosuite", "myosuite", "myosuite", None,
-                           "kneetune.sim.myosuite_sim:make_myosuite_simulator"),
+                           simulator="kneetune.sim.myosuite_sim:make_myosuite_simulator"),
     "myosuite-bench": EngineSpec("myosuite-bench", "myosuite", "myosuite", None,
-                                 "kneetune.sim.myosuite_sim:make_myosuite_simulator"),
+                                 simulator="kneetune.sim.myosuite_sim:make_myosuite_simulator"),
 }
 #: the engines of the shared walking loop (a Physics): the commands that walk the loop themselves
 BACKENDS: tuple[str, ...] = tuple(n for n, e in ENGINES.items() if e.physics is not None)
@@ -79,8 +83,15 @@ def make_physics(backend: str, subject: Subject) -> Physics:
     if engine.physics is None:
         raise ValueError(f"backend {backend!r} is a whole simulator, not a physics for the shared loop; "
                          f"expected one of {', '.join(BACKENDS)}")
+    physics = engine.physics
+    if subject.foot is not None:
+        if engine.footed_physics is None:
+            raise ValueError(f"the footed walker {subject.name!r} runs on "
+                             f"{', '.join(n for n, e in ENGINES.items() if e.footed_physics)} only so far "
+                             "(docs/simulation.md)")
+        physics = engine.footed_physics
     import_optional(engine.package, extra=engine.extra, needed_for=f"the {backend} backend")
-    return cast(Physics, _load(engine.physics)(subject))
+    return cast(Physics, _load(physics)(subject))
 
 
 def make_simulator(

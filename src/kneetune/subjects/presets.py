@@ -20,6 +20,13 @@ from __future__ import annotations
 import math
 
 from kneetune.impedance import Impedance, ImpedanceRange
+from kneetune.subjects.anthropometry import (
+    ADULT_HEIGHT_RANGE_M,
+    ADULT_MASS_RANGE_KG,
+    WINTER_HAT,
+    WINTER_SHANK,
+    WINTER_THIGH,
+)
 from kneetune.subjects.model import (
     ContactModel,
     HipServo,
@@ -30,15 +37,8 @@ from kneetune.subjects.model import (
 )
 
 SUBJECT_NAMES: tuple[str, ...] = ("tutorial", "adult")
-
-#: Winter's segment fractions (mass of body mass, length of height).
-WINTER_THIGH = (0.100, 0.245)
-WINTER_SHANK = (0.0465, 0.246)
-WINTER_HAT = 0.678  #: head-arms-trunk, carried by the pelvis
-
-ADULT_MASS_RANGE_KG = (50.0, 110.0)
-ADULT_HEIGHT_RANGE_M = (1.55, 1.95)
-
+#: the footed walkers (kneetune.subjects.presets_foot; MuJoCo only so far, opt-in: docs/simulation.md)
+FOOTED_SUBJECT_NAMES: tuple[str, ...] = ("adult-foot", "adult-foot-symmetric")
 
 #: Admissible ranges, per phase (K_lo, K_hi, B_lo, B_hi) as factors of nominal
 #: and (theta_e_lo, theta_e_hi) as offsets in degrees: inside the interval
@@ -165,11 +165,17 @@ def adult(mass_kg: float = 70.0, height_m: float = 1.75) -> Subject:
 
 
 def make_subject(name: str, *, mass_kg: float | None = None, height_m: float | None = None) -> Subject:
-    """Build a preset by name; ``mass_kg``/``height_m`` apply to ``adult`` only."""
+    """Build a preset by name; ``mass_kg``/``height_m`` apply to the adult presets only
+    (``adult`` and the footed ``adult-foot``, ``adult-foot-symmetric``: docs/simulation.md)."""
     if name == "tutorial":
         if mass_kg is not None or height_m is not None:
             raise ValueError("--mass-kg and --height-m apply to the 'adult' subject only")
         return tutorial()
     if name == "adult":
         return adult(70.0 if mass_kg is None else mass_kg, 1.75 if height_m is None else height_m)
-    raise ValueError(f"unknown subject {name!r}; expected one of {', '.join(SUBJECT_NAMES)}")
+    if name in ("adult-foot", "adult-foot-symmetric"):
+        from kneetune.subjects.presets_foot import adult_foot
+
+        return adult_foot(70.0 if mass_kg is None else mass_kg, 1.75 if height_m is None else height_m,
+                          symmetric=name == "adult-foot-symmetric")
+    raise ValueError(f"unknown subject {name!r}; expected one of {', '.join(SUBJECT_NAMES + FOOTED_SUBJECT_NAMES)}")

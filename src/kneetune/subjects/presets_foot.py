@@ -1,0 +1,190 @@
+"""The footed adult walker (ankles and feet, :mod:`kneetune.subjects.foot`).
+
+``adult_foot(mass_kg, height_m)`` is the amputee: the right shank and foot
+are the Open-Source Leg's (masses from myo-sim 0.2.3), the left leg is
+Winter's; both ankles run the intact ankle FSM (:data:`INTACT_ANKLE`) by
+default.  ``prosthetic_ankle="osl"`` runs the OSL's ankle defaults on the
+right instead (:data:`kneetune.subjects.foot.OSL_ANKLE`): measured, that
+walker falls within the first stance (1.05 s, MuJoCo): the OSL's early-stance
+19.9 N m/rad cannot hold a 70 kg walker whose hips follow a clock (ten times
+the OSL's gains: a fall after 16 cycles), so it is not the default.
+``symmetric=True`` gives both legs the intact segments and the intact ankle
+controller: the walker on which a limp (a difference between the two knees
+at equal knee impedance) can only come from the dynamics.
+
+Sizes other than the 70 kg, 1.75 m reference scale by dynamic similarity
+as :func:`kneetune.subjects.presets.adult` does (stiffness with ``r_m r_l``,
+damping with ``r_m r_l^1.5``, times with ``r_l^0.5``); the OSL's masses are
+absolute (a device does not scale with its user), its ankle gains scale
+like the intact ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from kneetune.impedance import Impedance, ImpedanceRange
+from kneetune.subjects.anthropometry import (
+    ADULT_HEIGHT_RANGE_M,
+    ADULT_MASS_RANGE_KG,
+    WINTER_HAT,
+    WINTER_SHANK,
+    WINTER_THIGH,
+)
+from kneetune.subjects.foot import (
+    OSL_ANKLE,
+    OSL_ANKLE_TRANSITIONS,
+    WINTER_ANKLE_HEIGHT,
+    WINTER_FOOT,
+    WINTER_FOOT_GYRATION,
+    WINTER_SHANK_COM,
+    WINTER_SHANK_GYRATION,
+    WINTER_THIGH_COM,
+    WINTER_THIGH_GYRATION,
+    AnkleController,
+    AnkleImpedance,
+    AnkleTransitions,
+    Body,
+    FootModel,
+    osl_foot,
+    osl_shank,
+    winter_segment,
+)
+from kneetune.subjects.model import ContactModel, HipServo, HipTrajectory, InitialState, Segment, Subject
+
+#: heel and metatarsal-head contacts as fractions of the foot's length, from the ankle
+#: (the ankle lies a fifth of the foot's length in front of the heel, the metatarsal heads
+#: at about 73 % of it: Winter's Fig. 4.1 and the foot's usual proportions)
+HEEL_FRACTION, TOE_FRACTION = -0.20, 0.53
+CONTACT_RADIUS_FRACTION = 0.02 / 1.75  #: contact sphere radius / height
+
+#: The intact ankle's impedance FSM at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad):
+#: stance dorsiflexion stiffness 4.3 N m/rad/kg (human quasi-stiffness in controlled
+#: dorsiflexion is of the order of 0.07-0.1 N m/deg/kg), push-off towards 15 deg of
+#: plantarflexion in late stance; in swing the foot is held at 5 deg of dorsiflexion, stiffly
+#: enough for toe clearance (with 30 N m/rad at 0 deg the toe scuffed right after toe-off).
+#: Chosen by hand so that the walker walks, not tuned.
+INTACT_ANKLE = AnkleImpedance((
+    (300.0, 3.0, 0.0),
+    (250.0, 3.0, math.radians(-15.0)),
+    (120.0, 2.0, math.radians(5.0)),
+    (120.0, 2.0, math.radians(5.0)),
+))
+INTACT_ANKLE_TRANSITIONS = AnkleTransitions(math.radians(6.0), 0.25, 0.15)
+#: MuJoCo contact of the heel and toe spheres: time constant 4 ms, damping ratio 1.5 (the
+#: point-footed walker's 2 ms, 1.0 bounced the 2-cm spheres off the floor at heel strike)
+FOOT_SOLREF = (0.004, 1.5)
+#: Both FSMs (knees and ankles) run at 900 Hz, one physics step per tick: at 300 Hz the
+#: tick-quantised phase switches left a cycle-to-cycle sd of 0.12-0.17 deg in the peaks and
+#: 5-7 mm of slip; at 900 Hz 0.07-0.12 deg and 2-4 mm (a powered prosthesis' controller runs at
+#: 0.5-1 kHz: the Open-Source Leg's loop at 1 kHz held 997 Hz, shared/reference/simulation-notes.md).
+FOOT_CONTROL_RATE_HZ = 900.0
+
+
+#: The knee's nominal impedance at 70 kg, 1.75 m (K N m/rad, B N m s/rad, theta_e rad), per phase
+#: STF, STE, SWF, SWE; the same on both knees.  Started from the point-footed adult's table: its
+#: swing extension is too slow for a shank that carries a foot (the swing leg landed toe first
+#: with the knee 30-45 deg flexed), so SWE K and B are 8x; its STE equilibrium (-4.4 deg) drove
+#: the stance knee onto its extension stop, and a knee that rests on a hard stop in one stance
+#: and not in the other is what let the walker limp (two mirror-image limit cycles: STF 13 vs
+#: 23 deg, STE -1.5 vs 8 deg); STE theta_e +6 deg keeps both stance knees off the stop, and the
+#: two knees agree within 0.01 deg (docs/simulation.md, "The footed adult").  SWF theta_e 50 deg
+#: (was 38.9) and SWE theta_e -2 deg (was +1.5) bring the swing peak and the knee at heel strike
+#: towards the normative adult's (knee RMS 9.0 -> 6.3 deg).  From there ``kneetune subject search
+#: --subject adult-foot-symmetric --cost continuous`` (an evolution strategy of 12 generations of 16,
+#: seed 0, sigma 0.15 in log K and B and 0.04 rad in theta_e: ``search_operating_point`` with
+#: :func:`~kneetune.sim.continuous_gait.continuous_cost`) gave this table: cost 40.0 -> 25.0,
+#: knee RMS 6.3 -> 5.0 deg, limp 0.003 deg.
+FOOT_KNEE_NOMINAL = (
+    (69.0774, 31.4233, math.radians(15.936)),  # STF
+    (132.773, 115.606, math.radians(0.519524)),  # STE
+    (18.3111, 1.4636, math.radians(50.221)),  # SWF
+    (487.139, 60.8614, math.radians(-5.8819)),  # SWE
+)
+
+
+#: Admissible ranges per phase (K_lo, K_hi, B_lo, B_hi as factors of nominal, theta_e_lo,
+#: theta_e_hi as offsets in deg): inside the one-parameter clean intervals of ``kneetune subject
+#: ranges --subject adult-foot-symmetric`` (MuJoCo, heel-strike start; docs/simulation.md),
+#: rounded inwards: STF K x0.1-x5, B x0.3-x5, theta_e -30..+24; STE K x0.1-x5, B x0.2-x1.75,
+#: theta_e -30..+15; SWF K x0.1-x1.5, B x0.7-x2.5, theta_e -27..+9; SWE K x0.2-x2, B x0.5-x5,
+#: theta_e -30..+30.
+FOOT_RANGE = (
+    (0.2, 4.0, 0.4, 4.0, -24.0, 18.0),  # STF
+    (0.2, 4.0, 0.3, 1.5, -24.0, 12.0),  # STE
+    (0.2, 1.25, 0.8, 2.0, -21.0, 6.0),  # SWF
+    (0.3, 1.75, 0.6, 4.0, -24.0, 24.0),  # SWE
+)
+
+PROSTHETIC_ANKLES: tuple[str, ...] = ("intact", "osl")
+
+
+def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool = False,
+               friction: float = 0.8, prosthetic_ankle: str = "intact", name: str = "") -> Subject:
+    """The footed anthropometric adult (see the module docstring)."""
+    lo, hi = ADULT_MASS_RANGE_KG
+    if not (math.isfinite(mass_kg) and lo <= mass_kg <= hi):
+        raise ValueError(f"--mass-kg {mass_kg:g} is outside the supported range [{lo:g}, {hi:g}] kg")
+    lo, hi = ADULT_HEIGHT_RANGE_M
+    if not (math.isfinite(height_m) and lo <= height_m <= hi):
+        raise ValueError(f"--height-m {height_m:g} is outside the supported range [{lo:g}, {hi:g}] m")
+    if prosthetic_ankle not in PROSTHETIC_ANKLES:
+        raise ValueError(f"prosthetic ankle {prosthetic_ankle!r} is not one of {', '.join(PROSTHETIC_ANKLES)}")
+    if not 0.6 <= friction <= 1.0:
+        raise ValueError(f"friction {friction:g} is outside the shoe-on-floor range [0.6, 1.0]")
+    r_m, r_l = mass_kg / 70.0, height_m / 1.75
+    k_scale, b_scale, t_scale = r_m * r_l, r_m * r_l**1.5, r_l**0.5
+    lt, ls = WINTER_THIGH[1] * height_m, WINTER_SHANK[1] * height_m
+    foot_len = WINTER_FOOT[1] * height_m
+    ankle_h = WINTER_ANKLE_HEIGHT * height_m
+    m_foot = WINTER_FOOT[0] * mass_kg
+    heel_x, toe_x = HEEL_FRACTION * foot_len, TOE_FRACTION * foot_len
+    # Winter's foot COM: midway between heel and toe tips, half the ankle height down
+    com_x = (HEEL_FRACTION + 0.5) * foot_len
+    foot_body = Body(m_foot, com_x, -0.5 * ankle_h, m_foot * (WINTER_FOOT_GYRATION * foot_len) ** 2)
+    intact = AnkleController(INTACT_ANKLE.scaled(k_scale, b_scale), INTACT_ANKLE_TRANSITIONS)
+    prosthetic = (AnkleController(OSL_ANKLE.scaled(k_scale, b_scale), OSL_ANKLE_TRANSITIONS)
+                  if prosthetic_ankle == "osl" and not symmetric else intact)
+    foot = FootModel(
+        foot=foot_body,
+        prosthetic_shank=None if symmetric else osl_shank(ls),
+        prosthetic_foot=None if symmetric else osl_foot(),
+        shank=winter_segment(WINTER_SHANK[0] * mass_kg, ls, WINTER_SHANK_COM, WINTER_SHANK_GYRATION),
+        thigh=winter_segment(WINTER_THIGH[0] * mass_kg, lt, WINTER_THIGH_COM, WINTER_THIGH_GYRATION),
+        ankle_height_m=ankle_h,
+        heel_x_m=heel_x,
+        toe_x_m=toe_x,
+        contact_radius_m=CONTACT_RADIUS_FRACTION * height_m,
+        intact_ankle=intact,
+        prosthetic_ankle=prosthetic,
+        ankle_max_torque_nm=168.2 * r_m,
+    )
+    base = Impedance.from_array(FOOT_KNEE_NOMINAL)
+    arr = base.to_array()
+    arr[:, 0] *= k_scale
+    arr[:, 1] *= b_scale
+    nominal = Impedance.from_array(arr)
+    kind = "symmetric" if symmetric else f"amputee (OSL shank and foot on the right, {prosthetic_ankle} ankle FSM)"
+    return Subject(
+        name=name or ("adult-foot-symmetric" if symmetric else "adult-foot"),
+        pelvis=Segment(WINTER_HAT * mass_kg, 0.2),
+        thigh=Segment(WINTER_THIGH[0] * mass_kg, lt),
+        shank=Segment(WINTER_SHANK[0] * mass_kg, ls),
+        hip_half_width_m=0.10,
+        hip=HipTrajectory(amplitude=1.05232, offset_deg=0.03465, period_s=1.04507 * t_scale, phase0=0.01918),
+        hip_servo=HipServo(kp_nm_per_rad=80000.0 * k_scale, kv_nms_per_rad=2000.0 * b_scale),
+        initial=InitialState(
+            forward_speed_m_per_s=1.4658 * t_scale,
+            vertical_speed_m_per_s=-0.5 * t_scale,
+            knee_rate_rad_per_s=(3.58 / t_scale, 3.32 / t_scale),
+        ),
+        nominal_impedance=nominal,
+        intact_impedance=nominal,
+        impedance_range=ImpedanceRange.relative(nominal, FOOT_RANGE),
+        contact=dataclasses.replace(ContactModel(), friction=friction, hc_static_friction=friction,
+                                    mujoco_solref=FOOT_SOLREF),
+        foot=foot,
+        control_rate_hz=FOOT_CONTROL_RATE_HZ,
+        description=f"footed adult, {mass_kg:g} kg, {height_m:g} m, {kind}",
+    )
