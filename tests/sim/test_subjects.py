@@ -10,7 +10,7 @@ from kneetune.impedance import Impedance
 from kneetune.sim.clean import clean_cycle_violations
 from kneetune.sim.registry import make_simulator
 from kneetune.subjects import make_subject
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.subjects.anthropometry import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 
 
 @pytest.mark.parametrize(("mass", "height"), list(itertools.product(ADULT_MASS_RANGE_KG, ADULT_HEIGHT_RANGE_M)))

@@ -12,7 +12,7 @@ import pytest
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.experiment.prior import draw_population, fit_subject, held_out, population_prior, pretrain_prior
 from kneetune.experiment.tune import run_experiment
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.subjects.anthropometry import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.tuners.newton import ModelPrior, NewtonConfig, group_params
 from kneetune.tuners.registry import PretrainRequest
 

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal, NoReturn
 import typer
 
 from kneetune.fileio import json_safe
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.subjects.anthropometry import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 
 EXIT_USAGE = 2
 

@@ -28,7 +28,7 @@ from typing import Any, TypeVar
 from kneetune.fileio import read_toml
 from kneetune.sim.variability import HumanVariability
 from kneetune.subjects import SUBJECT_NAMES
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.subjects.anthropometry import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.task.cost import StageCost
 from kneetune.task.initial import InitialConfig
 from kneetune.task.noise import NOISE_PRESETS

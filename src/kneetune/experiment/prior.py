@@ -48,7 +48,7 @@ from kneetune.experiment.tune import (
     run_one,
 )
 from kneetune.report.atomic import write_text_atomic
-from kneetune.subjects.presets import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
+from kneetune.subjects.anthropometry import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.task.protocol import TrialRecord
 from kneetune.tuners.newton import N_U, N_Z, ModelPrior, NewtonConfig, Structure, group_params
 from kneetune.tuners.registry import PretrainRequest
