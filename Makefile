@@ -10,7 +10,7 @@ VENV_OSL := .venv-osl
 PY_OSL := $(VENV_OSL)/bin/python
 STAMP_OSL := $(VENV_OSL)/.installed
 
-.PHONY: demo test test-all bench lint typecheck clean osl rl
+.PHONY: demo test test-all bench lint typecheck clean osl rl serve chromium
 
 $(STAMP): requirements.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -37,15 +37,25 @@ osl: $(STAMP_OSL)
 demo: $(STAMP)
 	$(PY) -m kneetune.cli.main demo
 
-test: $(STAMP) $(STAMP_RL) $(STAMP_OSL)
+# the clinic's screen (docs/clinic.md): prints its URL with the token, binds 127.0.0.1:8765
+serve: $(STAMP)
+	$(PY) -m kneetune.cli.main serve
+
+# Debian's chromium and its driver for the browser tests of kneetune serve (installed when missing)
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+chromium:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  { $(SUDO) apt-get update -q && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver; }
+
+test: $(STAMP) $(STAMP_RL) $(STAMP_OSL) chromium
 	$(PY) -m pytest -q
 	$(PY_OSL) -m pytest -q tests/hardware
 
-test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL)
+test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL) chromium
 	$(PY) -m pytest -q -m ""
 	$(PY_OSL) -m pytest -q -m "" tests/hardware
 
-bench: $(STAMP)
+bench: $(STAMP) chromium
 	$(PY) -m kneetune.cli.main bench all --out BENCHMARKS.md
 
 lint: $(STAMP)

@@ -50,9 +50,9 @@ def _root(
 def _register() -> None:
     # Each module adds its own commands; heavy backends are imported lazily
     # inside the commands, so `kneetune --help` stays fast.
-    from kneetune.cli import bench, bench_pice, data, leg, motion, pretrain, rl, subject, track, tune, walk
+    from kneetune.cli import bench, bench_pice, data, leg, motion, pretrain, rl, serve, subject, track, tune, walk
 
-    for module in (walk, tune, track, pretrain, data, rl, subject, motion, leg, bench, bench_pice):
+    for module in (walk, tune, track, pretrain, data, rl, subject, motion, leg, bench, bench_pice, serve):
         module.register(app, bench_app)
 
 
