@@ -45,6 +45,7 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("data", "collect"),
     ("data", "validate"),
     ("bench", "pice-offline"),
+    ("serve",),
 )
 PART2: tuple[tuple[str, ...], ...] = ()
 """Commands not yet covered (none: a new command goes into ``COVERED`` with its fuzz strategies)."""

@@ -168,6 +168,8 @@ def _output_dir(opt: str, path: tuple[str, ...]) -> st.SearchStrategy[Case]:
         cases += [Case((opt, "run"), {f"{row}/config.json": b"{"}),
                   Case((opt, "run"), {f"{row}/config.json": b'{"config": {"seed": 99}}'}),
                   Case((opt, "run"), {f"{row}/trials": b""})]
+    elif path == ("serve",):  # sessions are new directories under RUNS_DIR/serve: what it holds is kept
+        pass
     else:  # a table: one run directory per row
         row = "run/fpi-table3-tutorial-mujoco-s0/fpi-none" if opt == "--runs-dir" else "run/fpi-none"
         cases += [Case((opt, "run"), {f"{row}/config.json": b"{"}),
@@ -232,6 +234,9 @@ BY_OPTION: dict[str, Any] = {
     "--supplemental": lambda path: _file_cases("--supplemental", "v.json", SUPPLEMENTALS),
     "--tuner": lambda path: TEXT.filter(lambda s: s not in registry.names()).map(lambda s: Case(("--tuner", s))),
     "--address": lambda path: TEXT.map(lambda s: Case(("--address", s))),  # without --executor ray
+    # an address that cannot be bound (any text could name this machine: "0" is 0.0.0.0)
+    "--host": lambda path: st.sampled_from(["", " ", "no such host", "256.1.1.1", "::g", "-1", "a b"])
+    .map(lambda s: Case(("--host", s))),
     # the default tuner (fpi) has neither: any file is refused
     "--policy": lambda path: _file_cases("--policy", "p.json", [b"{}", BINARY]) if path != ("rl", "evaluate")
     else _file_cases("--policy", "p.zip", [b"", BINARY]),

@@ -34,6 +34,8 @@ def serve(
             require(module, extra="serve", needed_for="kneetune serve")
         except ValueError as exc:
             fail(str(exc))
+    if not host.strip() or host != host.strip():
+        fail(f"--host {host!r} must be an address or a host name to bind (default 127.0.0.1)")
     output_dir(runs_dir / "serve", "--runs-dir")
     import socket
 

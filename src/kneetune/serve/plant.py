@@ -136,6 +136,20 @@ def resolve_target(spec: TargetSpec, sim: Simulator, durations: str, nominal: Ta
                                if res.cycles[0].intact is not None else None)
 
 
+def check_start(problem: TuningProblem, features: Any) -> None:
+    """ValueError (one line) if the initial impedance's cycle is outside the target's safety box: the
+    protocol would reset those phases to the same impedance on every update."""
+    from kneetune.phases import PHASE_NAMES
+
+    x = problem.scale_state(*problem.errors_of(features))
+    out = [f"{PHASE_NAMES[m]} (peak {x[m, 0]:+.2f}, duration {x[m, 1]:+.2f})" for m in range(4)
+           if not np.all(np.abs(x[m]) <= 1.0)]
+    if out:
+        raise ValueError(f"target {problem.target.source!r} is outside the safety box of the initial impedance's "
+                         f"cycle in {', '.join(out)} (scaled errors; the box is +-1): the protocol would reset "
+                         "those phases on every update; choose a nearer target")
+
+
 def _tuner(req: SessionRequest, problem: TuningProblem, rng: np.random.Generator, initial: Impedance,
            sim: Simulator | None) -> Tuner:
     cfg = req.config
@@ -152,11 +166,14 @@ def simulator_trial(req: SessionRequest) -> Trial:
     cfg = req.config
     subject = _subject(req)
     sim = make_simulator(BACKEND, subject, start=EpisodeStart(cfg.measurement.start), measure_intact=False)
-    problem = build_problem(cfg, sim)
-    target = resolve_target(req.target, sim, cfg.measurement.durations, problem.target)
-    problem = dataclasses.replace(problem, target=target)
+    nominal = build_problem(cfg, sim)
+    # the initial impedance is drawn as ``kneetune tune`` draws it (against the walker's own features: paired
+    # with tune's trial 0); the session's target must then be within the safety box of what it walks
     seed, (_, s_tuner, s_act, s_noise) = trial_streams(cfg.seed, 0)
-    draw = draw_initial_table(cfg, sim, problem, [0])[0]
+    draw = draw_initial_table(cfg, sim, nominal, [0])[0]
+    target = resolve_target(req.target, sim, cfg.measurement.durations, nominal.target)
+    problem = dataclasses.replace(nominal, target=target)
+    check_start(problem, draw.features)
     tuner = _tuner(req, problem, np.random.default_rng(s_tuner), draw.impedance, sim)
     env = TuningEnv(Recorder(sim), problem, cfg.protocol, noise_preset(cfg.noise, cfg.human))
     rng = subject.impedance_range
@@ -325,13 +342,22 @@ class Recorder:
     """The trial's simulator, keeping the last walk's result (each cycle's profile and duration for the live
     views and the real-time pace); everything else is the simulator's own."""
 
-    def __init__(self, sim: Any) -> None:
+    def __init__(self, sim: Any, fallback_cycle_s: float = 1.0) -> None:
         self._sim = sim
         self.last: Any = None
+        self.walked_s = 0.0  #: gait time walked since the last :meth:`take_walked`
+        self.fallback_cycle_s = fallback_cycle_s  #: what a cycle that fell counts
 
     def walk(self, impedance: Impedance, **kwargs: Any) -> Any:
-        self.last = self._sim.walk(impedance, **kwargs)
-        return self.last
+        self.last = res = self._sim.walk(impedance, **kwargs)
+        n = int(kwargs.get("cycles", 1))
+        got = [float(c.prosthetic.duration_s) for c in res.cycles]
+        self.walked_s += sum(got) + self.fallback_cycle_s * max(0, n - len(got))
+        return res
+
+    def take_walked(self) -> float:
+        out, self.walked_s = self.walked_s, 0.0
+        return out
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._sim, name)

@@ -149,6 +149,8 @@ def parse_request(data: Any) -> SessionRequest:
     pace = _choice("pace", data.get("pace", "realtime"), PACES)
     speed = _number("speed", data.get("speed", 1.0), 0.1, MAX_SPEED)
     target = parse_target(data.get("target", "nominal"))
+    if target.kind == "normative":  # the data give the peaks' times: peak-to-peak durations (serve.normative)
+        cfg = dataclasses.replace(cfg, measurement=dataclasses.replace(cfg.measurement, durations="peak_to_peak"))
     leg = data.get("leg")
     if plant == "leg":
         if leg is None:

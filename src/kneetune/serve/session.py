@@ -144,6 +144,7 @@ class Session:
                 return self._accept(client)
             if action == "impedance":
                 value = self._check_edit(value)
+            self.log(action, client, {"impedance": value.to_dict()} if action == "impedance" else None)
             self._commands.append(_Command(action, client, value))
             self._cond.notify_all()
         return self.status()
@@ -264,9 +265,9 @@ class Session:
     def _set_state(self, state: str, client: str = "server", detail: Any = None) -> None:
         with self._cond:
             self.state = state
+        self._write_session()  # before the clients hear of it
         self.log(state, client, detail)
         self._publish(json.dumps({"type": "state", "status": self.status()}))
-        self._write_session()
 
     def _publish(self, msg: str) -> None:
         for fn in list(self._subscribers):
@@ -348,9 +349,10 @@ class Session:
                     manual = True
                 elif cmd.action == "impedance":
                     env.trial.impedance = cmd.value
-                    self.log("impedance", cmd.client, {"impedance": cmd.value.to_dict()})
+                    self.log("impedance-applied", cmd.client)
                     manual = True
             t0 = time.monotonic()
+            t.recorder.take_walked()
             action = zero if manual else tuner.act(obs, t.rng)
             nxt, cost, terminated, truncated, info = env.step(action)
             self._pace(t, t0)
@@ -377,9 +379,8 @@ class Session:
         """Real-time pace on the simulator: the update ends when its gait cycles would have ended."""
         if self.request.plant != "simulator" or self.request.pace != "realtime":
             return
-        _, duration = t.recorder.last_cycle()
-        n = self.request.config.protocol.cycles_per_update
-        walked = (duration if duration is not None else t.problem.target.cycle_duration_s()) * n
+        t.recorder.fallback_cycle_s = t.problem.target.cycle_duration_s()
+        walked = t.recorder.take_walked()
         end = t0 + walked / self.request.speed
         while True:
             left = end - time.monotonic()
@@ -391,42 +392,45 @@ class Session:
                 self._cond.wait(min(left, 0.05))
 
     def _emit(self, t: Trial, info: dict[str, Any], t_end: float, manual: bool = False) -> None:
+        """Record and publish every update the last step walked (a safety reset walks the reset impedance at
+        once: one step can walk several updates)."""
         rec = t.env.record
-        k = len(rec.event) - 1
-        fell = rec.event[k] == "reset_fall" or not np.all(np.isfinite(rec.peak_error_rad[k]))
-        self.updates = k + 1
+        first, last = self.updates, len(rec.event) - 1
+        self.updates = last + 1
         self.cycles, self.resets, self.falls = rec.cycles_run, rec.resets, rec.falls
-        walked = Impedance.from_vector(rec.impedance[k])
-        if not fell:
-            self.validated = walked
         self.impedance = t.env.impedance
-        inside, conv = info["inside"], info["converged"]
-        reset = info["reset_phases"]
-        for m, p in enumerate(PHASE_NAMES):
-            self.phases[p] = {"inside": bool(inside[m]), "converged": bool(conv[m]), "reset": bool(reset[m])}
-        profile, duration = t.recorder.last_cycle()
-        if t.leg is not None:
-            self.leg_timing = json_safe(t.leg.timing())
-        row = {
-            "seq": k, "cycle": rec.cycles_run, "t_end": t_end, "event": rec.event[k], "fell": fell,
-            "manual": manual, "x": _vec(rec.state[k]), "peak_error_deg": _vec(np.degrees(rec.peak_error_rad[k])),
-            "duration_error_pct": _vec(100.0 * np.asarray(rec.duration_error_frac[k])),
-            "impedance": _vec(rec.impedance[k]),
-            "rendered": _vec(rec.rendered_impedance[k]) if rec.rendered_impedance else None,
-            "next_impedance": _vec(self.impedance.to_vector()),
-            "inside": [bool(v) for v in inside], "converged": [bool(v) for v in conv],
-            "reset": [bool(v) for v in reset], "resets": rec.resets, "falls": rec.falls,
-        }
-        text = json.dumps(json_safe(row), allow_nan=False)
-        with self._cond:
-            self.history.append(text)
-        with contextlib.suppress(OSError), self._cycles_file.open("a") as f:
-            f.write(text + "\n")
-        live = {"profile_deg": profile, "duration_s": duration, "state": self.state,
-                "diagnostics": diagnostics(t.tuner), "leg": self.leg_timing,
-                "phases": self.phases}
-        self._publish('{"type":"cycle","row":' + text + ',"live":' + json.dumps(json_safe(live), allow_nan=False)
-                      + "}")
+        conv = info["converged"]
+        for k in range(first, last + 1):
+            fell = rec.event[k] == "reset_fall" or not np.all(np.isfinite(rec.peak_error_rad[k]))
+            if not fell:
+                self.validated = Impedance.from_vector(rec.impedance[k])
+            inside, reset = rec.phase_inside[k], rec.reset_phases[k]
+            for m, p in enumerate(PHASE_NAMES):
+                self.phases[p] = {"inside": bool(inside[m]), "converged": bool(conv[m]), "reset": bool(reset[m])}
+            row = {
+                "seq": k, "cycle": rec.cycle[k], "t_end": t_end, "event": rec.event[k], "fell": fell,
+                "manual": manual and k == first, "x": _vec(rec.state[k]),
+                "peak_error_deg": _vec(np.degrees(rec.peak_error_rad[k])),
+                "duration_error_pct": _vec(100.0 * np.asarray(rec.duration_error_frac[k])),
+                "impedance": _vec(rec.impedance[k]),
+                "rendered": _vec(rec.rendered_impedance[k]) if rec.rendered_impedance else None,
+                "next_impedance": _vec(self.impedance.to_vector()) if k == last else _vec(rec.impedance[k + 1]),
+                "inside": [bool(v) for v in inside], "converged": [bool(v) for v in conv],
+                "reset": [bool(v) for v in reset], "resets": rec.resets, "falls": rec.falls,
+            }
+            text = json.dumps(json_safe(row), allow_nan=False)
+            with self._cond:
+                self.history.append(text)
+            with contextlib.suppress(OSError), self._cycles_file.open("a") as f:
+                f.write(text + "\n")
+            profile, duration = t.recorder.last_cycle() if k == last else (None, None)
+            if t.leg is not None and k == last:
+                self.leg_timing = json_safe(t.leg.timing())
+            live = {"profile_deg": profile, "duration_s": duration, "state": self.state,
+                    "diagnostics": diagnostics(t.tuner) if k == last else {}, "leg": self.leg_timing,
+                    "phases": self.phases}
+            self._publish('{"type":"cycle","row":' + text + ',"live":' + json.dumps(json_safe(live), allow_nan=False)
+                          + "}")
 
     def _write_report(self) -> None:
         from kneetune.serve.report import write_report
