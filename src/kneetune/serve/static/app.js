@@ -219,7 +219,8 @@ function buttons() {
 }
 async function command(action) {
   showError(null);
-  try { setStatus(await api("POST", `/api/sessions/${kt.session}/${action}`)); } catch (e) { showError(e); }
+  // the state comes from the stream (a response can be older than the stream's news)
+  try { await api("POST", `/api/sessions/${kt.session}/${action}`); } catch (e) { showError(e); }
 }
 async function refreshControl() {
   try { const c = await api("GET", "/api/control"); kt.controller = c.controller; buttons(); } catch (e) { showError(e); }
@@ -284,7 +285,7 @@ async function init() {
   $("e-apply").onclick = async () => {
     showError(null);
     const body = {phase: $("e-phase").value, parameter: $("e-param").value, value: Number($("e-value").value)};
-    try { setStatus(await api("PATCH", `/api/sessions/${kt.session}/impedance`, body)); } catch (e) { showError(e); }
+    try { await api("PATCH", `/api/sessions/${kt.session}/impedance`, body); } catch (e) { showError(e); }
   };
   $("take").onclick = async () => { try { await api("POST", "/api/control", {takeover: true}); await refreshControl(); } catch (e) { showError(e); } };
   await refreshControl();
