@@ -46,6 +46,9 @@ COVERED: tuple[tuple[str, ...], ...] = (
     ("data", "validate"),
     ("bench", "pice-offline"),
     ("serve",),
+    ("bench", "serve-latency"),
+    ("bench", "serve-soak"),
+    ("bench", "serve-leg"),
 )
 PART2: tuple[tuple[str, ...], ...] = ()
 """Commands not yet covered (none: a new command goes into ``COVERED`` with its fuzz strategies)."""

@@ -19,7 +19,7 @@ from tests.conftest import require_extra
 require_extra("selenium", "serve")
 require_extra("fastapi", "serve")
 
-from tests.serve.browser import Served, api, browser, chromium_missing, kt, start_session, wait  # noqa: E402
+from kneetune.serve.browser import Served, api, browser, chromium_missing, kt, start_session, wait  # noqa: E402
 
 SRC = Path(__file__).parents[2] / "src"
 #: where the screenshot of docs/clinic.md is copied when set (the test always saves one in its tmp_path)

@@ -13,7 +13,7 @@ const OBSERVER_ONLY = params.get("role") === "observer";
 
 // what tests and benchmarks read: cycles received and drawn, gaps in the update sequence, latencies
 const kt = window.kt = {client: CLIENT, session: null, state: null, controller: null, received: 0, drawn: 0,
-  gaps: 0, seqs: new Set(), lastSeq: -1, latencies: [], errors: [], ws: null};
+  gaps: 0, seqs: new Set(), lastSeq: -1, latencies: [], received_latencies: [], errors: [], ws: null};
 
 async function api(method, path, body) {
   const r = await fetch(path, {method, headers: {"Authorization": "Bearer " + TOKEN, "X-Kneetune-Client": CLIENT,
@@ -185,6 +185,8 @@ function connect(id) {
       for (const e of m.events) addEvent(e);
     } else if (m.type === "setup") { setup(m.setup);
     } else if (m.type === "cycle") {
+      kt.received_latencies.push(performance.timeOrigin + performance.now() - 1000 * m.row.t_end);
+      if (kt.received_latencies.length > 100000) kt.received_latencies.shift();
       addRow(m.row, true); view.profile = m.live.profile_deg || view.profile;
       $("cycles").textContent = m.row.cycle; $("resets").textContent = m.row.resets; $("falls").textContent = m.row.falls;
       phaseBoxes(m.live.phases); if (m.live.leg) legTiming(m.live.leg);

@@ -1,5 +1,5 @@
-"""Debian's chromium driven by selenium, and a ``kneetune serve`` process: shared by the browser test and the
-serve benchmarks."""
+"""Debian's chromium driven by selenium, and a ``kneetune serve`` process: what the browser test and the serve
+benchmarks (:mod:`kneetune.serve.bench`) drive.  selenium is imported only when a browser is started."""
 
 from __future__ import annotations
 
@@ -34,11 +34,11 @@ def chromium_missing() -> str | None:
 class Served:
     """A ``kneetune serve`` subprocess on a free port; killed with SIGKILL by :meth:`kill`."""
 
-    def __init__(self, runs_dir: Path, src: Path | None = None) -> None:
+    def __init__(self, runs_dir: Path, src: Path | None = None, python: str | None = None) -> None:
         env = dict(os.environ)
         if src is not None:
             env["PYTHONPATH"] = str(src)
-        self.proc = subprocess.Popen([sys.executable, "-m", "kneetune.cli.main", "serve", "--port", "0",
+        self.proc = subprocess.Popen([python or sys.executable, "-m", "kneetune.cli.main", "serve", "--port", "0",
                                       "--runs-dir", str(runs_dir)], stdout=subprocess.PIPE,
                                      stderr=subprocess.DEVNULL, text=True, env=env, start_new_session=True)
         assert self.proc.stdout is not None
@@ -109,13 +109,13 @@ fetch(path, {method, headers: {"Authorization": "Bearer " + window.KT_TOKEN, "X-
     return out
 
 
-def start_session(driver: Any, *, pace: str = "realtime", speed: float = 1.0, max_cycles: int = 400,
-                  window: int = 100, required: int = 100) -> None:
-    """Fill the page's form (the simulated adult, newton, the nominal target) and press Start."""
+def start_session(driver: Any, *, plant: str = "simulator", tuner: str = "newton", pace: str = "realtime",
+                  speed: float = 1.0, max_cycles: int = 400, window: int = 100, required: int = 100) -> None:
+    """Fill the page's form (the adult, the nominal target) and press Start."""
     from selenium.webdriver.support.ui import Select
 
-    Select(driver.find_element("id", "plant")).select_by_value("simulator")
-    Select(driver.find_element("id", "tuner")).select_by_value("newton")
+    Select(driver.find_element("id", "plant")).select_by_value(plant)
+    Select(driver.find_element("id", "tuner")).select_by_value(tuner)
     Select(driver.find_element("id", "pace")).select_by_value(pace)
     for field, value in (("speed", speed), ("max-cycles", max_cycles), ("win", window), ("req", required)):
         el = driver.find_element("id", field)
