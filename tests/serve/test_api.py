@@ -299,3 +299,48 @@ def test_an_error_in_a_session_is_reported_not_fatal(client: TestClient) -> None
     s = wait_for(client, sid, lambda s: s["state"] == "error")
     assert "outside the safety box" in s["error"] and "\n" not in s["error"]
     assert client.get("/api/health").status_code == 200
+
+
+@pytest.mark.parametrize("target, source", [
+    ({"kind": "custom", "phases": {"STF": {"peak_deg": 14.0, "duration_s": 0.18},
+                                   "STE": {"peak_deg": 3.0, "duration_s": 0.33},
+                                   "SWF": {"peak_deg": 56.0, "duration_s": 0.27},
+                                   "SWE": {"peak_deg": 0.0, "duration_s": 0.27}}}, "custom"),
+    ("intact", "intact"),
+    ({"kind": "normative", "speed": "adult"}, "normative:adult"),
+])
+def test_targets_reach_the_run_directory(client: TestClient, tmp_path: Path, target: Any, source: str) -> None:
+    body = dict(PACED, pace="fast", target=target, protocol={"max_cycles": 5})
+    sid = client.post("/api/sessions", headers=A, json=body).json()["id"]
+    s = wait_for(client, sid, lambda s: s["state"] in ("finished", "error"))
+    assert s["state"] == "finished", s
+    conf = json.loads((tmp_path / "serve" / sid / "config.json").read_text())
+    assert conf["target"]["source"].startswith(source)
+    if source == "custom":
+        assert conf["target"]["STF"]["peak_deg"] == pytest.approx(14.0)
+        assert conf["target"]["cycle_s"] == pytest.approx(1.05)
+    if source.startswith("normative"):
+        assert conf["resolved"]["measurement"]["durations"] == "peak_to_peak"
+        assert conf["target"]["SWF"]["peak_deg"] == pytest.approx(64.0)
+
+
+def test_the_pages_carry_the_token_and_the_preview(client: TestClient) -> None:
+    for path in ("/", "/patient"):
+        r = client.get(f"{path}?token={TOKEN}")
+        assert r.status_code == 200 and f'"{TOKEN}"' in r.text and "{{TOKEN}}" not in r.text
+    t = client.get("/api/target?subject=adult&kind=normative&speed=slow", headers=A).json()
+    assert t["peak_deg"] == pytest.approx([12.7, 7.5, 55.2, 4.6])
+    assert sum(t["duration_s"]) == pytest.approx(t["cycle_s"])
+    assert client.get("/api/target?subject=adult&kind=moon", headers=A).status_code == 400
+    opts = client.get("/api/options", headers=A).json()
+    assert "newton" in opts["tuners"] and "prior_file" not in opts["tuners"]["newton"]["config"]
+
+
+def test_the_virtual_leg_without_the_sdk_is_refused_at_once(client: TestClient) -> None:
+    from kneetune.hardware.sdk import sdk_available
+
+    if sdk_available():
+        pytest.skip("the opensourceleg SDK is installed here (.venv-osl): the leg session is tested there")
+    r = client.post("/api/sessions", headers=A, json={"plant": "virtual-leg", "tuner": "fpi"})
+    assert r.status_code == 400 and "opensourceleg SDK" in r.json()["detail"] and "osl" in r.json()["detail"]
+    assert client.get("/api/sessions", headers=A).json() == []

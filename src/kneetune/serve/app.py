@@ -97,6 +97,13 @@ class Server:
     # -- sessions --------------------------------------------------------------------------------
     def create(self, body: Any, client: str) -> Session:
         req = parse_request(body)
+        if req.plant == "virtual-leg":
+            from kneetune.hardware.sdk import SdkMissing, require_sdk
+
+            try:
+                require_sdk()
+            except SdkMissing as exc:
+                raise ValueError(str(exc)) from None
         if req.plant == "leg":
             from kneetune.serve.plant import check_leg
 

@@ -1,0 +1,67 @@
+"""A ``kneetune serve`` session on the virtual leg (needs .venv-osl: make test runs tests/hardware there): the leg's
+processes are the control and watchdog of ``leg run --virtual``, the server runs the tuner; the run directory has
+the rendered impedance; Safe stops the actuator through the control process and leaves no process behind."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.hardware.conftest import require_sdk
+
+TOKEN = "leg-test-token"
+H = {"Authorization": f"Bearer {TOKEN}", "X-Kneetune-Client": "clinician"}
+
+
+def _client(tmp_path: Path) -> Any:
+    if importlib.util.find_spec("fastapi") is None:
+        pytest.skip("needs the serve extra (fastapi) in this environment")
+    from fastapi.testclient import TestClient
+
+    from kneetune.serve.app import create_app
+
+    return TestClient(create_app(tmp_path, TOKEN))
+
+
+def _wait(c: Any, sid: str, cond: Any, timeout: float = 240.0) -> dict[str, Any]:
+    end = time.monotonic() + timeout
+    while True:
+        s: dict[str, Any] = c.get(f"/api/sessions/{sid}", headers=H).json()
+        if cond(s):
+            return s
+        assert time.monotonic() < end, s
+        time.sleep(0.1)
+
+
+def test_a_virtual_leg_session_and_safe(tmp_path: Path) -> None:
+    require_sdk()
+    import pyarrow.parquet as pq
+
+    with _client(tmp_path) as c:
+        body = {"plant": "virtual-leg", "subject": "adult", "tuner": "fpi",
+                "protocol": {"max_cycles": 1000, "success_window": 1000, "success_required": 1000}}
+        r = c.post("/api/sessions", headers=H, json=body)
+        assert r.status_code == 200, r.text
+        sid = r.json()["id"]
+        s = _wait(c, sid, lambda s: s["updates"] >= 3)
+        assert s["leg"]["rate_hz"] is not None and s["leg"]["ticks"] > 0
+        trial = c.app.state.server.sessions[sid].trial
+        control = trial.leg.session.control
+        assert control.is_alive() and control.pid is not None
+        assert c.post(f"/api/sessions/{sid}/safe", headers=H).status_code == 200
+        s = _wait(c, sid, lambda s: s["state"] == "stopped")
+        run = tmp_path / "serve" / sid
+        rows = [json.loads(x) for x in (run / "cycles.jsonl").read_text().splitlines()]
+        assert all(r["rendered"] is not None and len(r["rendered"]) == 12 for r in rows)
+        table = pq.read_table(run / "trials" / "trial_0000.parquet")
+        assert "K_rendered_STF" in table.column_names and table.num_rows == len(rows)
+        actions = [e["action"] for e in c.get(f"/api/sessions/{sid}/events", headers=H).json()]
+        assert "safe" in actions and actions.index("safe") < actions.index("stopped")
+        _wait(c, sid, lambda s: not control.is_alive(), 30)
+        assert control.exitcode == 0
+        assert not trial.leg.session.watchdog.is_alive()
