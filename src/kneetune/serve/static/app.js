@@ -3,6 +3,7 @@
 
 const $ = id => document.getElementById(id);
 const PHASES = ["STF", "STE", "SWF", "SWE"];
+const deg = v => v * 180 / Math.PI;
 const LIVE = ["building", "running", "paused", "safe"];
 const params = new URLSearchParams(location.search);
 const TOKEN = window.KT_TOKEN;
@@ -76,7 +77,22 @@ async function previewTarget() {
 }
 
 // -- live data -----------------------------------------------------------------------------------
-const view = {rows: [], target: null, profile: null, limits: null, setup: null, pending: []};
+const view = {rows: [], series: null, target: null, profile: null, limits: null, setup: null, pending: []};
+function emptySeries() {
+  const n = k => Array.from({length: k}, () => []);
+  return {xs: [], peak: n(4), dur: n(4), K: n(8), B: n(8), th: n(8)};
+}
+view.series = emptySeries();
+function val(a, j, f) { const v = a ? a[j] : null; return v === null || v === undefined ? null : (f ? f(v) : v); }
+function addSeries(r) {
+  const S = view.series;
+  S.xs.push(r.cycle);
+  for (let m = 0; m < 4; m++) {
+    S.peak[m].push(val(r.peak_error_deg, m)); S.dur[m].push(val(r.duration_error_pct, m));
+    S.K[m].push(val(r.impedance, 3 * m)); S.B[m].push(val(r.impedance, 3 * m + 1)); S.th[m].push(val(r.impedance, 3 * m + 2, deg));
+    S.K[m + 4].push(val(r.rendered, 3 * m)); S.B[m + 4].push(val(r.rendered, 3 * m + 1)); S.th[m + 4].push(val(r.rendered, 3 * m + 2, deg));
+  }
+}
 const charts = {};
 function makeCharts() {
   const four = (dash, suffix) => PHASES.map((p, m) => ({name: p + (suffix || ""), color: KT_COLORS[m], dash}));
@@ -89,13 +105,20 @@ function makeCharts() {
   charts.th = new LineChart($("c-th"), {title: "theta_e [deg]: commanded, rendered dashed", xlabel: "gait cycles", series: [...four(), ...four([4, 3])].map((s, i) => i >= 4 ? {color: s.color, dash: s.dash} : s)});
   dragHandles(charts.profile);
 }
-let frame = null;
-function schedule() { if (frame === null) frame = requestAnimationFrame(drawAll); }
-function col(rows, key, j, f) { return rows.map(r => (r[key] && r[key][j] !== null && r[key][j] !== undefined) ? (f ? f(r[key][j]) : r[key][j]) : null); }
-const deg = v => v * 180 / Math.PI;
+// draw at once when the last drawing is not recent (a cycle's latency is otherwise mostly waiting for a frame);
+// drawing takes at most a quarter of the page's time, however long the session (messages that come meanwhile
+// are drawn together)
+let timer = null, lastDraw = -1e9, lastCost = 0;
+const MIN_DRAW_INTERVAL_MS = 40;
+function schedule() {
+  if (timer !== null) return;
+  const wait = lastDraw + Math.max(MIN_DRAW_INTERVAL_MS, 3 * lastCost) - performance.now();
+  if (wait <= 0) drawAll(); else timer = setTimeout(drawAll, wait);
+}
 function drawAll() {
-  frame = null;
-  const rows = view.rows, xs = rows.map(r => r.cycle);
+  timer = null;
+  const t0 = performance.now();
+  const S = view.series, xs = S.xs;
   const t = view.target;
   // profile over the target and its tolerance band
   const px = Array.from({length: 101}, (_, i) => i);
@@ -112,21 +135,20 @@ function drawAll() {
   const tolPeak = t ? t.tolerance_peak_deg : 1.5;
   const tolDur = t ? 100 * t.tolerance_duration_s[0] / t.cycle_s : 2;
   charts.peak.o.band = [-tolPeak, tolPeak]; charts.dur.o.band = [-tolDur, tolDur];
-  charts.peak.draw(xs, PHASES.map((_, m) => col(rows, "peak_error_deg", m)));
-  charts.dur.draw(xs, PHASES.map((_, m) => col(rows, "duration_error_pct", m)));
-  const rendered = rows.some(r => r.rendered);
-  const par = (j, f) => [...PHASES.map((_, m) => col(rows, "impedance", 3 * m + j, f)), ...PHASES.map((_, m) => rendered ? col(rows, "rendered", 3 * m + j, f) : xs.map(() => null))];
-  charts.K.draw(xs, par(0)); charts.B.draw(xs, par(1)); charts.th.draw(xs, par(2, deg));
+  charts.peak.draw(xs, S.peak);
+  charts.dur.draw(xs, S.dur);
+  charts.K.draw(xs, S.K); charts.B.draw(xs, S.B); charts.th.draw(xs, S.th);
   // the latency of each update drawn in this frame: end of its cycle in the plant -> drawn here
   const now = performance.timeOrigin + performance.now();
   for (const r of view.pending) { if (r.live) { kt.latencies.push(now - 1000 * r.t_end); if (kt.latencies.length > 100000) kt.latencies.shift(); } }
   kt.drawn += view.pending.length; view.pending = [];
+  lastDraw = performance.now(); lastCost = lastDraw - t0;
 }
 function addRow(row, live) {
   if (kt.seqs.has(row.seq)) return;
   if (kt.lastSeq >= 0 && row.seq > kt.lastSeq + 1) kt.gaps += row.seq - kt.lastSeq - 1;
   kt.seqs.add(row.seq); kt.lastSeq = Math.max(kt.lastSeq, row.seq); kt.received += 1;
-  view.rows.push(row);
+  view.rows.push(row); addSeries(row);
   view.pending.push({t_end: row.t_end, live});
 }
 function setStatus(s) {
@@ -171,7 +193,7 @@ function editLimits() {
 }
 function connect(id) {
   if (kt.ws) { kt.ws.onclose = null; kt.ws.close(); }
-  kt.session = id; view.rows = []; view.pending = []; kt.seqs = new Set(); kt.lastSeq = -1; kt.received = 0;
+  kt.session = id; view.rows = []; view.series = emptySeries(); view.pending = []; kt.seqs = new Set(); kt.lastSeq = -1; kt.received = 0;
   $("events").tBodies[0].innerHTML = "";
   const proto = location.protocol === "https:" ? "wss" : "ws";
   const ws = kt.ws = new WebSocket(`${proto}://${location.host}/api/sessions/${id}/stream?token=${TOKEN}&client=${CLIENT}`);

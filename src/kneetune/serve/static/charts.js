@@ -28,9 +28,10 @@ class LineChart {
     g.clearRect(0, 0, W, H);
     g.font = `${11 * dpr}px sans-serif`;
     // decimate: keep at most maxPoints per series (every k-th point, always the last)
-    let idx = xs.map((_, i) => i);
-    const n = xs.length, m = this.o.maxPoints;
-    if (n > m) { const k = Math.ceil(n / m); idx = idx.filter(i => i % k === 0 || i === n - 1); }
+    const n = xs.length, k = Math.max(1, Math.ceil(n / this.o.maxPoints));
+    const idx = [];
+    for (let i = 0; i < n; i += k) idx.push(i);
+    if (n && idx[idx.length - 1] !== n - 1) idx.push(n - 1);
     let xmin = Infinity, xmax = -Infinity, ymin = Infinity, ymax = -Infinity;
     for (const i of idx) { xmin = Math.min(xmin, xs[i]); xmax = Math.max(xmax, xs[i]); }
     for (const s of ys) for (const i of idx) { const v = s[i]; if (v !== null && isFinite(v)) { ymin = Math.min(ymin, v); ymax = Math.max(ymax, v); } }
