@@ -79,6 +79,7 @@ def run_latency(out: Path, *, seconds: float = 60.0, src: Path | None = None, co
             time.sleep(seconds)
             drawn = [float(x) for x in kt(page, "window.kt.latencies")]
             received = [float(x) for x in kt(page, "window.kt.received_latencies")]
+            costs = [float(x) for x in kt(page, "window.kt.draw_costs")]
             gaps = int(kt(page, "window.kt.gaps"))
             page.find_element("id", "stop").click()
             wait(lambda: kt(page, "window.kt.state") == "stopped", 60, "stopped")
@@ -88,8 +89,9 @@ def run_latency(out: Path, *, seconds: float = 60.0, src: Path | None = None, co
             served.kill()
     d: dict[str, Any] = dict(_pct(drawn))
     r: dict[str, Any] = dict(_pct(received))
-    res: dict[str, Any] = {"seconds": seconds, "drawn": d, "received": r, "gaps": gaps, "load": load0,
-                           "load_end": _load()}
+    c: dict[str, Any] = dict(_pct(costs))
+    res: dict[str, Any] = {"seconds": seconds, "drawn": d, "received": r, "draw_cost": c, "gaps": gaps,
+                           "load": load0, "load_end": _load()}
     ok = d["p95_ms"] is not None and d["p95_ms"] <= 100.0
     body = (f"<!-- written by kneetune.serve.bench.run_latency -->\n## Clinic screen: cycle-to-screen latency\n\n"
             f"{section_preamble(command)}- load average: {res['load']} at the start, {res['load_end']} at the end\n\n"
@@ -102,7 +104,10 @@ def run_latency(out: Path, *, seconds: float = 60.0, src: Path | None = None, co
             f"| end of cycle -> drawn | {d['n']} | {_fmt(d['p50_ms'])} | {_fmt(d['p95_ms'])} | {_fmt(d['p99_ms'])} | "
             f"{_fmt(d['max_ms'])} | p95 <= 100 ms: {'met' if ok else 'missed'} |\n"
             f"| end of cycle -> received (baseline) | {r['n']} | {_fmt(r['p50_ms'])} | {_fmt(r['p95_ms'])} | "
-            f"{_fmt(r['p99_ms'])} | {_fmt(r['max_ms'])} | |\n\nUpdates missing on the page: {gaps}.\n")
+            f"{_fmt(r['p99_ms'])} | {_fmt(r['max_ms'])} | |\n"
+            f"| the page's drawing of one frame (all six charts) | {c['n']} | {_fmt(c['p50_ms'])} | "
+            f"{_fmt(c['p95_ms'])} | {_fmt(c['p99_ms'])} | {_fmt(c['max_ms'])} | |\n"
+            f"\nUpdates missing on the page: {gaps}.\n")
     update_section(out, "serve-latency", body)
     return res
 

@@ -14,7 +14,7 @@ const OBSERVER_ONLY = params.get("role") === "observer";
 
 // what tests and benchmarks read: cycles received and drawn, gaps in the update sequence, latencies
 const kt = window.kt = {client: CLIENT, session: null, state: null, controller: null, received: 0, drawn: 0,
-  gaps: 0, seqs: new Set(), lastSeq: -1, latencies: [], received_latencies: [], errors: [], ws: null};
+  gaps: 0, seqs: new Set(), lastSeq: -1, latencies: [], received_latencies: [], draw_costs: [], errors: [], ws: null};
 
 async function api(method, path, body) {
   const r = await fetch(path, {method, headers: {"Authorization": "Bearer " + TOKEN, "X-Kneetune-Client": CLIENT,
@@ -143,6 +143,7 @@ function drawAll() {
   for (const r of view.pending) { if (r.live) { kt.latencies.push(now - 1000 * r.t_end); if (kt.latencies.length > 100000) kt.latencies.shift(); } }
   kt.drawn += view.pending.length; view.pending = [];
   lastDraw = performance.now(); lastCost = lastDraw - t0;
+  kt.draw_costs.push(lastCost); if (kt.draw_costs.length > 100000) kt.draw_costs.shift();
 }
 function addRow(row, live) {
   if (kt.seqs.has(row.seq)) return;
