@@ -55,7 +55,7 @@ test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL) chromium
 	$(PY) -m pytest -q -m ""
 	$(PY_OSL) -m pytest -q -m "" tests/hardware
 
-bench: $(STAMP) chromium
+bench: $(STAMP)
 	$(PY) -m kneetune.cli.main bench all --out BENCHMARKS.md
 
 lint: $(STAMP)
