@@ -68,6 +68,15 @@ def test_a_session_in_the_browser(served: Served, tmp_path: Path) -> None:
         assert api(b, "POST", f"/api/sessions/{sid}/stop")["status"] == 403
         assert api(b, "POST", "/api/sessions", {"subject": "adult"})["status"] == 403
         assert kt(a, "window.kt.state") == "running"
+        # the patient view, in a tab of the observer's browser: each phase's errors in large type
+        observer_tab = b.current_window_handle
+        b.switch_to.new_window("tab")
+        b.get(f"{served.base}/patient?token={served.token}")
+        text = wait(lambda: "°" in b.find_element("id", "e-SWF").text and b.find_element("id", "e-SWF").text,
+                    60, "the patient view")
+        assert "%" in text and b.find_element("id", "pv-state").text == "tuning"
+        b.close()
+        b.switch_to.window(observer_tab)
 
         # Pause: nothing is walked while paused
         a.find_element("id", "pause").click()
