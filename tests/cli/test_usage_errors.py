@@ -28,7 +28,7 @@ from tests.cli.harness import assert_one_line_usage_error, invoke, run_process
         (["walk", "--cycle", "3"], "no such option --cycle (did you mean --cycles?)"),
         (["walk", "extra"], "unexpected argument 'extra' for kneetune walk"),
         (["nosuch"],
-         "no such command 'nosuch'; kneetune has bench, data, demo, leg, motion, pretrain, reproduce, rl, "
+         "no such command 'nosuch'; kneetune has bench, data, demo, leg, motion, pretrain, reproduce, rl, serve, "
          "subject, track, tune, walk"),
         (["bench", "nosuch"],
          "no such command 'nosuch'; kneetune bench has all, continuous, engines, leg, pice-offline, qp"),
