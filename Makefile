@@ -15,7 +15,7 @@ VENV_MYO := .venv-myosuite
 PY_MYO := $(VENV_MYO)/bin/python
 STAMP_MYO := $(VENV_MYO)/.installed
 
-.PHONY: demo test test-all bench lint typecheck clean osl rl myosuite
+.PHONY: demo test test-all bench lint typecheck clean osl rl myosuite serve chromium
 
 $(STAMP): requirements.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -53,12 +53,22 @@ myosuite: $(STAMP_MYO)
 demo: $(STAMP)
 	$(PY) -m kneetune.cli.main demo
 
-test: $(STAMP) $(STAMP_RL) $(STAMP_OSL) $(STAMP_MYO)
+# the clinic's screen (docs/clinic.md): prints its URL with the token, binds 127.0.0.1:8765
+serve: $(STAMP)
+	$(PY) -m kneetune.cli.main serve
+
+# Debian's chromium and its driver for the browser tests of kneetune serve (installed when missing)
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+chromium:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  { $(SUDO) apt-get update -q && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver; }
+
+test: $(STAMP) $(STAMP_RL) $(STAMP_OSL) $(STAMP_MYO) chromium
 	$(PY) -m pytest -q
 	$(PY_OSL) -m pytest -q tests/hardware
 	$(PY_MYO) -m pytest -q tests/myosuite
 
-test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL) $(STAMP_MYO)
+test-all: $(STAMP) $(STAMP_RL) $(STAMP_OSL) $(STAMP_MYO) chromium
 	$(PY) -m pytest -q -m ""
 	$(PY_OSL) -m pytest -q -m "" tests/hardware
 	$(PY_MYO) -m pytest -q -m "" tests/myosuite

@@ -61,6 +61,7 @@ def _register() -> None:
         myosuite,
         pretrain,
         rl,
+        serve,
         subject,
         track,
         tune,
@@ -68,7 +69,7 @@ def _register() -> None:
     )
 
     for module in (walk, tune, track, pretrain, data, rl, subject, motion, leg, bench, bench_pice, bench_walker,
-                   myosuite):
+                   myosuite, serve):
         module.register(app, bench_app)
 
 
