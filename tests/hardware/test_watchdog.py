@@ -134,7 +134,6 @@ def test_the_watchdog_takes_the_device_and_kills_a_control_process_that_stops_ti
         assert status.events() == []
         # the heartbeat stops: after its timeout (90 periods here, 0.3 s, robust to load) it takes over
         beat = int(st[S_HEARTBEAT])
-        last = float(st[S_WALL])
         wd.join(10.0)
         assert not wd.is_alive() and wd.exitcode == 0
         assert victim.wait(10.0) == -signal.SIGKILL
@@ -152,11 +151,11 @@ def test_the_watchdog_takes_the_device_and_kills_a_control_process_that_stops_ti
     assert t_s == pytest.approx(beat * DT)
     # the wall time from the last tick to the safe state: past its deadline (0.3 s), well before the join's 10 s
     assert 90 * DT * 1e3 < wall_ms < 10e3
-    # the reaction in periods of the grid: the ticks due after the last one (due at `last`) up to the safe state,
-    # at least its timeout less the tick due one period after the last
+    # the reaction in periods of the grid: the ticks due from one period after the last tick's due time (here its
+    # wall time) up to the safe state, ceil((wall - DT) / DT): at least the deadline's 90 periods less that one
     reaction = safe_tick - fault_tick
     assert reaction >= 89
-    assert abs(reaction - (wall_ms * 1e-3 - DT) / DT) <= 1.0 + 1e-6
+    assert 0.0 <= reaction - (wall_ms * 1e-3 - DT) / DT + 1e-6 < 1.0 + 2e-6
 
 
 def test_the_watchdog_leaves_a_stopped_session_alone(tmp_path: Path, victim) -> None:
