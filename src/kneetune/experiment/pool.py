@@ -10,36 +10,24 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import sys
 import threading
 from collections.abc import Callable, Generator, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from typing import Any, TypeVar
 
+from kneetune.lifeline import process_alive, set_parent_death_signal
+
 D = TypeVar("D")
 R = TypeVar("R")
-
-
-_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 _WATCH_INTERVAL_S = 0.25
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _watch_driver(parent: int, driver: int) -> None:
     """Exit this worker as soon as the driver is gone (reparented, or no such process)."""
     while True:
-        if os.getppid() != parent or not _alive(driver):
+        if os.getppid() != parent or not process_alive(driver):
             os._exit(1)
         threading.Event().wait(_WATCH_INTERVAL_S)
 
@@ -57,12 +45,8 @@ def die_with_driver(driver: int) -> None:
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     parent = os.getppid()
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            import ctypes
-
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
-    if not _alive(driver) or (parent == driver and os.getppid() != driver):
+    set_parent_death_signal(int(signal.SIGKILL))
+    if not process_alive(driver) or (parent == driver and os.getppid() != driver):
         os._exit(1)  # the driver died before the lines above
     threading.Thread(target=_watch_driver, args=(parent, driver), name="kneetune-driver-watch", daemon=True).start()
 

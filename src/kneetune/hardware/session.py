@@ -7,7 +7,7 @@
   shared blocks; it never runs the tuner or a logger.  On SIGINT or SIGTERM
   it commands the safe impedance and stops the actuator at the next tick
   (within one period) and exits 130 or 143; when the command that started
-  it is gone (:mod:`kneetune.hardware.lifeline`, checked before every tick)
+  it is gone (:mod:`kneetune.lifeline`, checked before every tick)
   it does the same in that tick;
 * **watchdog process**: :mod:`kneetune.hardware.watchdog`;
 * **this process** (the tuner process): the trial protocol on a
@@ -38,7 +38,6 @@ import numpy as np
 
 from kneetune.hardware.control import FreeRunPacer, RealtimePacer, run_loop, wait_started
 from kneetune.hardware.direct import LegSettings, control_config, make_fsm
-from kneetune.hardware.lifeline import die_with_parent
 from kneetune.hardware.plant import REG_N, Fault, FaultSpec, VirtualPlant
 from kneetune.hardware.shm import (
     EVENT_PARENT_GONE,
@@ -71,8 +70,15 @@ from kneetune.hardware.shm import (
     session_dir,
 )
 from kneetune.hardware.supervisor import Trip
-from kneetune.hardware.watchdog import PACED_DEADLINE_PERIODS, UNPACED_DEADLINE_S, WatchdogSpec, watchdog_main
+from kneetune.hardware.watchdog import (
+    PACED_DEADLINE_PERIODS,
+    UNPACED_DEADLINE_S,
+    WARMUP_S,
+    WatchdogSpec,
+    watchdog_main,
+)
 from kneetune.impedance import Impedance
+from kneetune.lifeline import die_with_parent
 
 EXIT_SIGINT = 130
 HIST_BINS = 4000  #: tick period histogram, 10 us bins up to 40 ms
@@ -278,7 +284,7 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
                   events_dir: Path | None = None) -> Session:
     """Create the shared blocks and start the control and watchdog processes.
 
-    Both die with this process (:mod:`kneetune.hardware.lifeline`).  The watchdog's deadline
+    Both die with this process (:mod:`kneetune.lifeline`).  The watchdog's deadline
     defaults to :data:`~kneetune.hardware.watchdog.PACED_DEADLINE_PERIODS` control periods
     paced and :data:`~kneetune.hardware.watchdog.UNPACED_DEADLINE_S` unpaced.  ``events_dir``: where
     the watchdog writes the events left when this process dies (its ``events.jsonl``)."""
@@ -302,6 +308,7 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
     wspec = WatchdogSpec(str(path), subj.control_rate_hz, watchdog_deadline_s, int(control.pid or 0),
                          sv.safe_stiffness_nm_per_rad, sv.safe_damping_nms_per_rad, settings.gear_ratio, True,
                          paced=paced, parent_pid=os.getpid(), events_dir=str(events_dir or ""),
+                         warmup_ticks=int(WARMUP_S * subj.control_rate_hz) if paced else 0,
                          realtime_priority=spec.realtime_priority + 10 if paced and spec.realtime_priority else 0)
     watchdog = ctx.Process(target=watchdog_main, args=(wspec,), name="kneetune-watchdog", daemon=True)
     watchdog.start()

@@ -3,7 +3,8 @@
 It polls the control process' heartbeat (:mod:`kneetune.hardware.shm`
 ``Status``) every ``poll_s`` (0.25 ms).  When no tick arrived for
 ``deadline_s`` of wall time while the loop should be running (paced: 2.5
-control periods, 8.3 ms at 300 Hz), it
+control periods, 8.3 ms at 300 Hz, after the loop's first :data:`WARMUP_S`;
+1 s before it), it
 
 1. takes the device: on the virtual leg it writes the safe impedance
    (IMPEDANCE mode, safe K and B, theta_e at the last good angle the control
@@ -21,7 +22,7 @@ control periods, 8.3 ms at 300 Hz), it
    next leg tick, and the wall time is given in ms beside it.
 
 The watchdog dies with the command that started it
-(:mod:`kneetune.hardware.lifeline`), but never before the control process:
+(:mod:`kneetune.lifeline`), but never before the control process:
 when the parent is gone it asks the control process to stop (the control
 process does so itself in the same tick), waits for it, takes over if it
 does not stop within the deadline, and removes the session's shared memory,
@@ -41,7 +42,6 @@ from pathlib import Path
 from typing import Any
 
 from kneetune.hardware.dephy import DephyUnits
-from kneetune.hardware.lifeline import die_with_parent, process_alive
 from kneetune.hardware.plant import (
     MODE_IMPEDANCE,
     OWNER_WATCHDOG,
@@ -71,6 +71,7 @@ from kneetune.hardware.shm import (
     remove_session,
 )
 from kneetune.hardware.supervisor import Trip
+from kneetune.lifeline import die_with_parent, process_alive
 
 #: paced deadline in control periods without a tick (2.5: the safe state 2 ticks after the stall, 3 with up to
 #: 3 ms of watchdog wake-up latency; a healthy tick may be up to about 5 ms late without a take-over)
@@ -79,6 +80,10 @@ PACED_DEADLINE_PERIODS = 2.5
 #: hangs (the safe state is in place before the next leg tick whatever the wall time), so the deadline only has to
 #: outlast a descheduled, not real-time, process on a loaded machine (100 ms did not: load 24 on 2 cores)
 UNPACED_DEADLINE_S = 1.0
+#: the loop's start-up, during which the paced deadline is UNPACED_DEADLINE_S: the first ticks (the first heel
+#: strike, the first log block, page faults of a fresh process) were seen 20 ms late on a lightly loaded machine,
+#: which the 8.3 ms deadline took for a stall; a stall in this window is caught within 1 s
+WARMUP_S = 0.5
 #: how long a control process whose parent is gone may take to stop by itself
 ORPHAN_GRACE_S = 0.5
 
@@ -103,6 +108,8 @@ class WatchdogSpec:
     port: str = ""
     events_dir: str = ""
     """The run directory whose ``events.jsonl`` the watchdog completes when the parent is gone."""
+    warmup_ticks: int = 0
+    """Ticks from the start during which the deadline is at least :data:`UNPACED_DEADLINE_S` (the start-up)."""
 
 
 def watchdog_main(spec: WatchdogSpec) -> None:
@@ -134,7 +141,9 @@ def watchdog_main(spec: WatchdogSpec) -> None:
             if orphan_since and not process_alive(spec.control_pid):
                 return  # the control process died before it could say so: nothing left to watch
             last = float(st[S_WALL])
-            hung = state in (STATE_RUNNING, STATE_TRIPPED) and last > 0 and now - last > spec.deadline_s
+            deadline = spec.deadline_s if st[S_HEARTBEAT] >= spec.warmup_ticks else max(spec.deadline_s,
+                                                                                           UNPACED_DEADLINE_S)
+            hung = state in (STATE_RUNNING, STATE_TRIPPED) and last > 0 and now - last > deadline
             stuck = bool(orphan_since) and now - orphan_since > ORPHAN_GRACE_S
             if hung or stuck:
                 if orphan_since and st[S_PARENT_GONE_TICK] < 0:  # the control process never noticed

@@ -17,15 +17,13 @@ is tested on both backends (``tests/sim/test_walking.py``).
 
 from __future__ import annotations
 
-import math
-
 from kneetune.impedance import Impedance, ImpedanceRange
 from kneetune.subjects.anthropometry import (
-    ADULT_HEIGHT_RANGE_M,
-    ADULT_MASS_RANGE_KG,
     WINTER_HAT,
     WINTER_SHANK,
     WINTER_THIGH,
+    adult_drive,
+    adult_scale,
 )
 from kneetune.subjects.model import (
     ContactModel,
@@ -125,14 +123,8 @@ def adult(mass_kg: float = 70.0, height_m: float = 1.75) -> Subject:
     rates with ``r_l^-0.5``, stiffness (of the knee and the hip servo) with
     ``r_m r_l`` (gravity torque per radian) and damping with ``r_m r_l^1.5``.
     """
-    lo, hi = ADULT_MASS_RANGE_KG
-    if not (math.isfinite(mass_kg) and lo <= mass_kg <= hi):
-        raise ValueError(f"--mass-kg {mass_kg:g} is outside the supported range [{lo:g}, {hi:g}] kg")
-    lo, hi = ADULT_HEIGHT_RANGE_M
-    if not (math.isfinite(height_m) and lo <= height_m <= hi):
-        raise ValueError(f"--height-m {height_m:g} is outside the supported range [{lo:g}, {hi:g}] m")
-    r_m, r_l = mass_kg / 70.0, height_m / 1.75
-    k_scale, b_scale, t_scale = r_m * r_l, r_m * r_l**1.5, r_l**0.5
+    scale = adult_scale(mass_kg, height_m)
+    k_scale, b_scale = scale.stiffness, scale.damping
     base = Impedance.from_array([
         [93.6094, 23.0595, 0.325837],  # STF
         [307.508, 82.7452, -0.0768714],  # STE
@@ -149,13 +141,7 @@ def adult(mass_kg: float = 70.0, height_m: float = 1.75) -> Subject:
         thigh=Segment(WINTER_THIGH[0] * mass_kg, WINTER_THIGH[1] * height_m),
         shank=Segment(WINTER_SHANK[0] * mass_kg, WINTER_SHANK[1] * height_m),
         hip_half_width_m=0.10,
-        hip=HipTrajectory(amplitude=1.05232, offset_deg=0.03465, period_s=1.04507 * t_scale, phase0=0.01918),
-        hip_servo=HipServo(kp_nm_per_rad=80000.0 * k_scale, kv_nms_per_rad=2000.0 * b_scale),
-        initial=InitialState(
-            forward_speed_m_per_s=1.4658 * t_scale,
-            vertical_speed_m_per_s=-0.5 * t_scale,
-            knee_rate_rad_per_s=(3.58 / t_scale, 3.32 / t_scale),
-        ),
+        **adult_drive(scale),
         nominal_impedance=nominal,
         intact_impedance=nominal,
         impedance_range=ImpedanceRange.relative(nominal, ADULT_RANGE),

@@ -26,11 +26,11 @@ import math
 
 from kneetune.impedance import Impedance, ImpedanceRange
 from kneetune.subjects.anthropometry import (
-    ADULT_HEIGHT_RANGE_M,
-    ADULT_MASS_RANGE_KG,
     WINTER_HAT,
     WINTER_SHANK,
     WINTER_THIGH,
+    adult_drive,
+    adult_scale,
 )
 from kneetune.subjects.foot import (
     OSL_ANKLE,
@@ -51,7 +51,7 @@ from kneetune.subjects.foot import (
     osl_shank,
     winter_segment,
 )
-from kneetune.subjects.model import ContactModel, HipServo, HipTrajectory, InitialState, Segment, Subject
+from kneetune.subjects.model import ContactModel, Segment, Subject
 
 #: heel and metatarsal-head contacts as fractions of the foot's length, from the ankle
 #: (the ankle lies a fifth of the foot's length in front of the heel, the metatarsal heads
@@ -123,18 +123,12 @@ PROSTHETIC_ANKLES: tuple[str, ...] = ("intact", "osl")
 def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool = False,
                friction: float = 0.8, prosthetic_ankle: str = "intact", name: str = "") -> Subject:
     """The footed anthropometric adult (see the module docstring)."""
-    lo, hi = ADULT_MASS_RANGE_KG
-    if not (math.isfinite(mass_kg) and lo <= mass_kg <= hi):
-        raise ValueError(f"--mass-kg {mass_kg:g} is outside the supported range [{lo:g}, {hi:g}] kg")
-    lo, hi = ADULT_HEIGHT_RANGE_M
-    if not (math.isfinite(height_m) and lo <= height_m <= hi):
-        raise ValueError(f"--height-m {height_m:g} is outside the supported range [{lo:g}, {hi:g}] m")
+    scale = adult_scale(mass_kg, height_m)
     if prosthetic_ankle not in PROSTHETIC_ANKLES:
         raise ValueError(f"prosthetic ankle {prosthetic_ankle!r} is not one of {', '.join(PROSTHETIC_ANKLES)}")
     if not 0.6 <= friction <= 1.0:
         raise ValueError(f"friction {friction:g} is outside the shoe-on-floor range [0.6, 1.0]")
-    r_m, r_l = mass_kg / 70.0, height_m / 1.75
-    k_scale, b_scale, t_scale = r_m * r_l, r_m * r_l**1.5, r_l**0.5
+    k_scale, b_scale = scale.stiffness, scale.damping
     lt, ls = WINTER_THIGH[1] * height_m, WINTER_SHANK[1] * height_m
     foot_len = WINTER_FOOT[1] * height_m
     ankle_h = WINTER_ANKLE_HEIGHT * height_m
@@ -158,7 +152,7 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         contact_radius_m=CONTACT_RADIUS_FRACTION * height_m,
         intact_ankle=intact,
         prosthetic_ankle=prosthetic,
-        ankle_max_torque_nm=168.2 * r_m,
+        ankle_max_torque_nm=168.2 * scale.mass,
     )
     base = Impedance.from_array(FOOT_KNEE_NOMINAL)
     arr = base.to_array()
@@ -172,13 +166,7 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         thigh=Segment(WINTER_THIGH[0] * mass_kg, lt),
         shank=Segment(WINTER_SHANK[0] * mass_kg, ls),
         hip_half_width_m=0.10,
-        hip=HipTrajectory(amplitude=1.05232, offset_deg=0.03465, period_s=1.04507 * t_scale, phase0=0.01918),
-        hip_servo=HipServo(kp_nm_per_rad=80000.0 * k_scale, kv_nms_per_rad=2000.0 * b_scale),
-        initial=InitialState(
-            forward_speed_m_per_s=1.4658 * t_scale,
-            vertical_speed_m_per_s=-0.5 * t_scale,
-            knee_rate_rad_per_s=(3.58 / t_scale, 3.32 / t_scale),
-        ),
+        **adult_drive(scale),
         nominal_impedance=nominal,
         intact_impedance=nominal,
         impedance_range=ImpedanceRange.relative(nominal, FOOT_RANGE),
