@@ -27,7 +27,6 @@ control process to take over if it does not stop.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import signal
 import time
@@ -39,11 +38,8 @@ PR_SET_PDEATHSIG = 1  #: linux/prctl.h
 
 def set_parent_death_signal(sig: int) -> bool:
     """``prctl(PR_SET_PDEATHSIG, sig)``; False where it is not available (not Linux)."""
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return False
     try:
-        libc = ctypes.CDLL(name, use_errno=True)
+        libc = ctypes.CDLL(None, use_errno=True)  # the process' own symbols, libc's among them (no library search)
         return int(libc.prctl(PR_SET_PDEATHSIG, sig, 0, 0, 0)) == 0
     except (OSError, AttributeError):
         return False
