@@ -328,9 +328,10 @@ def test_bench_row_says_when_cycles_are_missing_without_a_fall() -> None:
     prof = np.zeros((n, 101))
     w = ContinuousWalk(False, None, peaks, peaks.copy(), dur, dur.copy(), prof, prof.copy(),
                        np.full(n, 1.0), 1.0, float(n))
-    ok = _row(70.0, 1.75, 100.0, [w], 2, n, 1.0, spread=False)
+    ref = make_subject("adult-foot-symmetric")
+    ok = _row(ref, 70.0, 1.75, 100.0, [w], 2, n, 1.0, spread=False)
     assert not ok.fell and ok.fall_reason is None
-    short = _row(70.0, 1.75, 100.0, [w], 2, n + 2, 1.0, spread=False)
+    short = _row(ref, 70.0, 1.75, 100.0, [w], 2, n + 2, 1.0, spread=False)
     assert short.fell and short.fall_reason is not None and "2 of 10 FSM cycles" in short.fall_reason
 
 

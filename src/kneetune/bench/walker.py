@@ -160,8 +160,9 @@ def _probed_physics(subject: Subject, engine: str) -> Any:
     return ProbedFootPhysics(subject)
 
 
-def _row(mass: float, height: float, pace: float, walks: list[ContinuousWalk], settle: int, cycles: int,
-         slip_mm: float | None, spread: bool, engine: str = "mujoco") -> PersonRow:
+def _row(person: Subject, mass: float, height: float, pace: float, walks: list[ContinuousWalk], settle: int,
+         cycles: int, slip_mm: float | None, spread: bool, engine: str = "mujoco") -> PersonRow:
+    """One person's row; ``mass`` and ``height`` label it, the torque per kg is of ``person``'s body mass."""
     fell = any(w.fell or w.cycles < cycles for w in walks)
     # a walk that did not fall but has fewer measured cycles ran FSM cycles without a gait cycle of
     # both knees (a knee's FSM ringing through its phases in a few ticks): not a fall, but no gait
@@ -169,7 +170,7 @@ def _row(mass: float, height: float, pace: float, walks: list[ContinuousWalk], s
         (f"{cycles - w.cycles} of {cycles} FSM cycles without both knees' gait cycles"
          for w in walks if w.cycles < cycles), None)
     ms = [gait_measures(w.window(settle)) for w in walks if w.cycles > settle + 1]
-    torque = max(float(w.peak_torque_nm.max()) for w in walks) / mass if walks else math.nan
+    torque = max(float(w.peak_torque_nm.max()) for w in walks) / person.body_mass_kg if walks else math.nan
     if not ms:
         nan = math.nan
         return PersonRow(mass, height, pace, engine, True, nan, nan, None, nan, slip_mm, 0, reason, torque)
@@ -251,7 +252,7 @@ def bench_walker(*, cycles: int = 500, states: int = 10, grid_cycles: int = 60, 
         phys = make_physics(engine, start)
         walks.append(walk_from_start(phys, start, ref.nominal_impedance, cycles))
         phys.close()
-    people.append(_row(70.0, 1.75, 100.0, walks, settle, cycles, slip, spread=True, engine=engine))
+    people.append(_row(ref, 70.0, 1.75, 100.0, walks, settle, cycles, slip, spread=True, engine=engine))
     pct = np.linspace(0.0, 100.0, 101)
     knee = 0.5 * (curv["knee_prosthetic"] + curv["knee_intact"])
     norm = {"knee": rms_deg(pct, knee, "knee"), "hip": rms_deg(pct, curv["hip"], "hip"),
@@ -263,8 +264,8 @@ def bench_walker(*, cycles: int = 500, states: int = 10, grid_cycles: int = 60, 
                 for pace in GRID_PACES_PCT:
                     var = _pace(pace)
                     w, _, slip_p = probed_walk(person, grid_cycles, var, engine=engine)
-                    people.append(_row(mass, height, float(pace), [w], settle, grid_cycles, slip_p, spread=False,
-                                       engine=engine))
+                    people.append(_row(person, mass, height, float(pace), [w], settle, grid_cycles, slip_p,
+                                       spread=False, engine=engine))
     if figure is not None:
         _figure(figure, pct, curv, PERCENT, curves())
     peaks = [p.knee_torque_peak_nm_per_kg for p in people if math.isfinite(p.knee_torque_peak_nm_per_kg)]

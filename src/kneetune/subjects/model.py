@@ -279,6 +279,18 @@ class Subject:
         return self.pelvis.mass_kg + 2 * f.thigh.mass_kg + shank + foot
 
     @property
+    def leg_masses_kg(self) -> tuple[float, ...]:
+        """The masses the legs carry, in the order :func:`with_body_mass` subtracts them: both
+        thighs, then the shanks (and, on the footed walker, the feet), prosthetic side first."""
+        f = self.foot
+        if f is None:
+            if self.prosthetic_shank is not None:
+                return (2 * self.thigh.mass_kg, self.shank.mass_kg, self.prosthetic_shank.mass_kg)
+            return (2 * (self.thigh.mass_kg + self.shank.mass_kg),)
+        return (2 * f.thigh.mass_kg, (f.prosthetic_shank or f.shank).mass_kg, f.shank.mass_kg,
+                (f.prosthetic_foot or f.foot).mass_kg, f.foot.mass_kg)
+
+    @property
     def foot_drop_m(self) -> float:
         """Shank end to the floor with the foot flat (ankle height, or the foot sphere's radius)."""
         return self.contact.sphere_radius_m if self.foot is None else self.foot.ankle_height_m
@@ -332,3 +344,17 @@ class Subject:
             hip, _ = self.hip.angle_and_rate(0.0, left, variation)
             drops.append(self.foot_height_below_hip_m(hip, self.initial.knee_rad[side]))
         return max(drops) + self.initial.clearance_m
+
+
+def with_body_mass(subject: Subject, body_mass_kg: float) -> Subject:
+    """``subject`` weighing ``body_mass_kg``: its pelvis (head, arms and trunk) carries what the
+    legs (:attr:`Subject.leg_masses_kg`) leave of it.  The one rule by which a walker whose legs
+    are not Winter's fractions of the body (a prosthesis's fixed masses) weighs the person
+    wearing them; ValueError if the legs alone weigh that much."""
+    rest = body_mass_kg
+    for m in subject.leg_masses_kg:
+        rest -= m
+    if not (math.isfinite(rest) and rest > 0):
+        raise ValueError(f"a {body_mass_kg:g} kg body leaves {rest:g} kg for the pelvis once its legs "
+                         f"({sum(subject.leg_masses_kg):g} kg) are carried")
+    return dataclasses.replace(subject, pelvis=dataclasses.replace(subject.pelvis, mass_kg=rest))

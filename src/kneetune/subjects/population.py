@@ -71,7 +71,7 @@ import numpy as np
 from kneetune.impedance import Impedance
 from kneetune.subjects.anthropometry import ADULT_HEIGHT_RANGE_M, ADULT_MASS_RANGE_KG
 from kneetune.subjects.foot import lumped, osl_foot, osl_shank
-from kneetune.subjects.model import Segment, Subject
+from kneetune.subjects.model import Segment, Subject, with_body_mass
 from kneetune.subjects.presets import make_subject
 from kneetune.subjects.variation import GaitVariation
 from kneetune.validate import check_integer, check_number
@@ -190,15 +190,11 @@ def person_subject(person: Person) -> Subject:
                                "description": (f"{person.id}: {person.mass_kg:.1f} kg, {person.height_m:.3f} m, "
                                                f"{p.speed_m_per_s:.2f} m/s, OSL prosthesis ({person.base})")}
     if base.foot is None:
-        pros = prosthetic_shank_segment(base.shank.length_m)
-        # the walker weighs the person (Winter's segments leave the feet's 2.9 % on no segment)
-        rest = person.mass_kg - 2 * base.thigh.mass_kg - base.shank.mass_kg - pros.mass_kg
-        changes["prosthetic_shank"] = pros
-        changes["pelvis"] = dataclasses.replace(base.pelvis, mass_kg=rest)
-    else:  # the footed adult carries the OSL already: its pelvis takes up the difference
-        changes["pelvis"] = dataclasses.replace(
-            base.pelvis, mass_kg=base.pelvis.mass_kg + person.mass_kg - base.body_mass_kg)
-    return dataclasses.replace(base, **changes)
+        # the OSL below the knee; the walker weighs the person (Winter's segments leave the feet's
+        # 2.9 % on no segment)
+        changes["prosthetic_shank"] = prosthetic_shank_segment(base.shank.length_m)
+    # the footed adult carries the OSL and weighs the person already (the same rule)
+    return with_body_mass(dataclasses.replace(base, **changes), person.mass_kg)
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ from kneetune.subjects.foot import (
     osl_shank,
     winter_segment,
 )
-from kneetune.subjects.model import ContactModel, Segment, Subject
+from kneetune.subjects.model import ContactModel, Segment, Subject, with_body_mass
 from kneetune.subjects.variation import GaitVariation
 
 #: heel and metatarsal-head contacts as fractions of the foot's length, from the ankle
@@ -197,7 +197,9 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
     arr[:, 1] *= b_scale
     nominal = Impedance.from_array(arr)
     kind = "symmetric" if symmetric else f"amputee (OSL shank and foot on the right, {prosthetic_ankle} ankle FSM)"
-    return Subject(
+    # Winter's HAT fraction on the pelvis, then the pelvis takes up the difference between the
+    # person's mass and the legs' (the OSL's fixed masses differ from Winter's shank and foot)
+    return with_body_mass(Subject(
         name=name or ("adult-foot-symmetric" if symmetric else "adult-foot"),
         pelvis=Segment(WINTER_HAT * mass_kg, 0.2),
         thigh=Segment(WINTER_THIGH[0] * mass_kg, lt),
@@ -213,7 +215,7 @@ def adult_foot(mass_kg: float = 70.0, height_m: float = 1.75, *, symmetric: bool
         control_rate_hz=FOOT_CONTROL_RATE_HZ,
         fsm=FOOT_FSM,
         description=f"footed adult, {mass_kg:g} kg, {height_m:g} m, {kind}",
-    )
+    ), mass_kg)
 
 
 def knee_impedance_at_pace(impedance: Impedance, variation: GaitVariation) -> Impedance:
