@@ -210,10 +210,14 @@ def test_an_engine_without_a_footed_model_says_so(monkeypatch: pytest.MonkeyPatc
 
 @pytest.mark.parametrize("name", FOOTED_SUBJECT_NAMES)
 def test_each_single_parameter_edge_of_the_admissible_box_walks_cleanly(name: str) -> None:
-    """The footed box (FOOT_RANGE) lies inside the one-parameter clean intervals of
-    ``kneetune subject ranges --subject adult-foot-symmetric``: every edge walks a clean cycle."""
+    """The footed box (FOOT_RANGE): every STE, SWF and SWE edge walks a clean episodic cycle (the
+    intervals of ``kneetune subject ranges --subject adult-foot-symmetric``); every STF edge walks
+    continuously and cleanly with the prosthetic knee changed alone (``--continuous``:
+    :func:`kneetune.sim.foot_ranges.check_walk`, the leg's torque cap included)."""
     require_backend("mujoco")
+    from kneetune.hardware.direct import LEG_TORQUE_CAP_NM_PER_KG
     from kneetune.sim.clean import clean_cycle_violations
+    from kneetune.sim.foot_ranges import check_walk
 
     s = make_subject(name)
     sim = make_simulator("mujoco", s)
@@ -225,10 +229,32 @@ def test_each_single_parameter_edge_of_the_admissible_box_walks_cleanly(name: st
             for edge in (lo[i, j], hi[i, j]):
                 arr = base.copy()
                 arr[i, j] = edge
-                res = sim.walk(type(s.nominal_impedance).from_array(arr))
+                imp = type(s.nominal_impedance).from_array(arr)
+                if i == 0:
+                    c = check_walk(s, imp, cycles=16, settle=6, max_torque_nm_per_kg=LEG_TORQUE_CAP_NM_PER_KG)
+                    if not c.clean:
+                        bad.append((i, j, edge, c.violations))
+                    continue
+                res = sim.walk(imp)
                 if res.fell or not res.cycles or clean_cycle_violations(res.cycles[0].prosthetic):
                     bad.append((i, j, edge, res.fall_reason))
     assert bad == []
+
+
+def test_the_stf_box_reaches_below_the_episodic_clean_window() -> None:
+    """The STF floor is not the episodic window's: at STF K x0.1 the episodic stance peak is under
+    8 deg, and the walker walks on cleanly (the reason the box was derived again)."""
+    require_backend("mujoco")
+    from kneetune.sim.clean import clean_cycle_violations
+    from kneetune.sim.foot_ranges import check_walk
+
+    s = make_subject("adult-foot-symmetric")
+    arr = s.nominal_impedance.to_array()
+    arr[0, 0] = s.impedance_range.low()[0, 0]
+    imp = type(s.nominal_impedance).from_array(arr)
+    res = make_simulator("mujoco", s).walk(imp)
+    assert res.cycles and any("STF peak" in v for v in clean_cycle_violations(res.cycles[0].prosthetic))
+    assert check_walk(s, imp, cycles=16, settle=6).clean
 
 
 def test_knee_impedance_at_pace_is_time_scaled() -> None:

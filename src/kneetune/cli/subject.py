@@ -126,6 +126,12 @@ def search(
 def ranges(
     subject: Annotated[AnySubjectName, typer.Option(help=ANY_SUBJECT_HELP)] = "tutorial",
     backend: Annotated[BackendName, typer.Option(help=BACKEND_HELP)] = "mujoco",
+    continuous: Annotated[bool, typer.Option(
+        "--continuous", help="Footed walkers (MuJoCo): judge each change by a continuous walk of the "
+        "prosthetic knee (no fall, no phase ringing, no foot scuff, no buckle, no slip over 5 mm, knee "
+        "torque under the leg's cap), not by the episodic cycle's clean window; prints every walk.")] = False,
+    phase: Annotated[list[str] | None, typer.Option(
+        help="With --continuous: scan only these phases (STF, STE, SWF, SWE; repeatable).")] = None,
 ) -> None:
     """One-parameter-at-a-time scan of where the nominal cycle stays clean (Markdown table)."""
     from kneetune.sim.feasibility import format_scans, scan_ranges
@@ -135,5 +141,22 @@ def ranges(
     with user_errors():
         require_backend(backend)
         s = make_subject(subject)
+        if continuous:
+            from kneetune.hardware.direct import LEG_TORQUE_CAP_NM_PER_KG
+            from kneetune.phases import PHASES
+            from kneetune.sim.foot_ranges import format_footed_scans, scan_footed_ranges
+
+            names = tuple(p.name for p in PHASES)
+            chosen = tuple(x.upper() for x in phase) if phase else names
+            bad = [x for x in chosen if x not in names]
+            if bad:
+                raise ValueError(f"--phase {bad[0]} is not one of {', '.join(names)}")
+            if s.foot is None:
+                raise ValueError(f"--continuous scans a footed walker (adult, adult-foot-symmetric), not {subject!r}")
+            if backend != "mujoco":
+                raise ValueError(f"--continuous runs on mujoco, not {backend}")
+            footed = scan_footed_ranges(s, phases=chosen, max_torque_nm_per_kg=LEG_TORQUE_CAP_NM_PER_KG)
+            print(format_footed_scans(footed, s.nominal_impedance))
+            return
     scans = scan_ranges(lambda sub: make_simulator(backend, sub), s)
     print(format_scans(scans, s.nominal_impedance))

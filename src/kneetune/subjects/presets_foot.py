@@ -127,16 +127,32 @@ FOOT_KNEE_NOMINAL_UNBOUNDED = (
 
 
 #: Admissible ranges per phase (K_lo, K_hi, B_lo, B_hi as factors of nominal, theta_e_lo,
-#: theta_e_hi as offsets in deg): inside the one-parameter clean intervals of ``kneetune subject
-#: ranges --subject adult-foot-symmetric`` (MuJoCo, heel-strike start; docs/simulation.md),
-#: rounded inwards: STF K x0.6-x5, B x0.1-x1.25, theta_e -3..+30 (the stance peak, 8.3 deg, lies
-#: near the clean window's 8 deg: lower STF K or theta_e leave it); STE K x0.1-x5, B x0.1-x5,
-#: theta_e -30..+30; SWF K x0.1-x2, B x0.6-x2.5, theta_e -30..+12; SWE K x0.1-x4, B x0.1-x5,
-#: theta_e -30..+30.  The tops of STE B and SWE K are lowered further so that the nominal cycle's
-#: torque at the box's edge stays under the leg path's 2 N m/kg cap (STE B x2: its peak, mostly
-#: damping, 0.75 -> about 1.5 N m/kg; SWE K x2.5: the spring at the start of SWE about 1.7 N m/kg).
+#: theta_e_hi as offsets in deg).
+#: STF from continuous walks (``kneetune subject ranges --subject adult --continuous --phase STF``,
+#: :mod:`kneetune.sim.foot_ranges`: the prosthetic knee changed alone, 40 cycles; no fall, no phase
+#: ringing, no phase under 40 ms, no foot scuff, no stance peak over 30 deg, the swing peak in
+#: 45-75 deg, the knee torque under the leg's 2 N m/kg cap), not from the episodic cycle's clean
+#: window: that window's 8-deg floor on the stance peak dates from the first point-footed walkers,
+#: and the footed nominal's stance peak (8.3 deg episodic) sat on it, so the old interval (K x0.7-4,
+#: B x0.2-1.1, theta_e -2..+24) stopped a little under nominal.  Measured on ``adult`` and
+#: ``adult-foot-symmetric`` (70 kg, 1.75 m): every K x0.1-x5 and theta_e -30..+30 walks cleanly, B
+#: x0.1-x3; softening STF changes the continuous stance peak by 1.2 deg at most (9.3 -> 8.1-8.9 on
+#: the amputee) and breaks nothing; the edges walk cleanly at 50-110 kg x 1.55-1.95 m x 80-120 % pace
+#: too.  Edges: K x0.1 and B x0.1, the scan's floor; K x4 and theta_e -24..+24 rounded inwards from
+#: the scan's ends as before (a joint change can still fall: STF K x4 with theta_e +24, or with B x2,
+#: buckles the knee in the first steps, as K x4 with theta_e +24 did in the old box; the tuning
+#: protocol resets on it); B x2 is the torque-cap edge: at 110 kg, 1.95 m, 120 % pace STF B x2
+#: commands 1.97 N m/kg, x2.5 2.49 (x4 at 70 kg, 1.75 m: 2.39), so B x2 is the largest grid factor
+#: under the cap for every person (docs/simulation.md, "The admissible STF interval, fifth session").
+#: STE, SWF, SWE: inside the one-parameter clean intervals of ``kneetune subject ranges --subject
+#: adult-foot-symmetric`` (MuJoCo, heel-strike start, episodic), rounded inwards: STE K x0.1-x5, B
+#: x0.1-x5, theta_e -30..+30; SWF K x0.1-x2, B x0.6-x2.5, theta_e -30..+12; SWE K x0.1-x4, B
+#: x0.1-x5, theta_e -30..+30.  The tops of STE B and SWE K are lowered further so that the nominal
+#: cycle's torque at the box's edge stays under the leg path's 2 N m/kg cap (STE B x2: its peak,
+#: mostly damping, 0.75 -> about 1.5 N m/kg; SWE K x2.5: the spring at the start of SWE about 1.7
+#: N m/kg).
 FOOT_RANGE = (
-    (0.7, 4.0, 0.2, 1.1, -2.0, 24.0),  # STF
+    (0.1, 4.0, 0.1, 2.0, -24.0, 24.0),  # STF
     (0.2, 4.0, 0.2, 2.0, -24.0, 24.0),  # STE
     (0.2, 1.75, 0.7, 2.0, -24.0, 9.0),  # SWF
     (0.2, 2.5, 0.2, 4.0, -24.0, 24.0),  # SWE
