@@ -137,8 +137,8 @@ FOOT_KNEE_NOMINAL_UNBOUNDED = (
 #: B x0.2-1.1, theta_e -2..+24) stopped a little under nominal.  Measured on ``adult`` and
 #: ``adult-foot-symmetric`` (70 kg, 1.75 m): every K x0.1-x5 and theta_e -30..+30 walks cleanly, B
 #: x0.1-x3; softening STF changes the continuous stance peak by 1.2 deg at most (9.3 -> 8.1-8.9 on
-#: the amputee) and breaks nothing; the edges walk cleanly at 50-110 kg x 1.55-1.95 m x 80-120 % pace
-#: too.  Edges: K x0.1 and B x0.1, the scan's floor; K x4 and theta_e -24..+24 rounded inwards from
+#: the amputee) and breaks nothing; each edge alone also walks cleanly at the four size corners
+#: (50/110 kg x 1.55/1.95 m) at 80 or 120 % pace.  Edges: K x0.1 and B x0.1, the scan's floor; K x4 and theta_e -24..+24 rounded inwards from
 #: the scan's ends as before (a joint change can still fall: STF K x4 with theta_e +24, or with B x2,
 #: buckles the knee in the first steps, as K x4 with theta_e +24 did in the old box; the tuning
 #: protocol resets on it); B x2 is the torque-cap edge: at 110 kg, 1.95 m, 120 % pace STF B x2
