@@ -23,7 +23,7 @@ from the hand-set start is clean when, over cycles ``settle``.. (the lead-in exc
 The largest slip of a contact sphere is reported beside, not judged: the no-slip bound
 (:data:`SLIP_MAX_MM`) is a target of the walker's contact at nominal, and the heaviest, tallest
 person at 120 % pace slips 4.5 mm at nominal already (docs/simulation.md, "The admissible STF
-interval, fifth session").
+interval (fifth session)").
 
 The stance peak has no lower edge here: a knee that barely flexes in stance (or stays
 straight, as a locked prosthetic knee does) still walks; where softening STF stops the

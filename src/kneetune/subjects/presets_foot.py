@@ -136,14 +136,15 @@ FOOT_KNEE_NOMINAL_UNBOUNDED = (
 #: and the footed nominal's stance peak (8.3 deg episodic) sat on it, so the old interval (K x0.7-4,
 #: B x0.2-1.1, theta_e -2..+24) stopped a little under nominal.  Measured on ``adult`` and
 #: ``adult-foot-symmetric`` (70 kg, 1.75 m): every K x0.1-x5 and theta_e -30..+30 walks cleanly, B
-#: x0.1-x3; softening STF changes the continuous stance peak by 1.2 deg at most (9.3 -> 8.1-8.9 on
+#: x0.1-x3; softening STF changes the continuous stance peak by 1.3 deg at most (9.3 -> 8.0-8.9 on
 #: the amputee) and breaks nothing; each edge alone also walks cleanly at the four size corners
-#: (50/110 kg x 1.55/1.95 m) at 80 or 120 % pace.  Edges: K x0.1 and B x0.1, the scan's floor; K x4 and theta_e -24..+24 rounded inwards from
-#: the scan's ends as before (a joint change can still fall: STF K x4 with theta_e +24, or with B x2,
-#: buckles the knee in the first steps, as K x4 with theta_e +24 did in the old box; the tuning
-#: protocol resets on it); B x2 is the torque-cap edge: at 110 kg, 1.95 m, 120 % pace STF B x2
-#: commands 1.97 N m/kg, x2.5 2.49 (x4 at 70 kg, 1.75 m: 2.39), so B x2 is the largest grid factor
-#: under the cap for every person (docs/simulation.md, "The admissible STF interval, fifth session").
+#: (50/110 kg x 1.55/1.95 m) at 80 or 120 % pace.  Edges: K x0.1 and B x0.1, the scan's floor; K x4
+#: and theta_e -24..+24 rounded inwards from the scan's ends as before (a joint change can still
+#: fall: STF K x4 with theta_e +24, or with B x2, buckles the knee in the first steps, as K x4 with
+#: theta_e +24 did in the old box; the tuning protocol resets on it); B x2 is the torque-cap edge:
+#: at 110 kg, 1.95 m, 120 % pace STF B x2 commands 1.97 N m/kg, x2.5 2.49 (x4 at 70 kg, 1.75 m:
+#: 2.39), so B x2 is the largest grid factor under the cap for every person measured
+#: (docs/simulation.md, "The admissible STF interval (fifth session)").
 #: STE, SWF, SWE: inside the one-parameter clean intervals of ``kneetune subject ranges --subject
 #: adult-foot-symmetric`` (MuJoCo, heel-strike start, episodic), rounded inwards: STE K x0.1-x5, B
 #: x0.1-x5, theta_e -30..+30; SWF K x0.1-x2, B x0.6-x2.5, theta_e -30..+12; SWE K x0.1-x4, B
