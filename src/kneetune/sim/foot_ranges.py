@@ -143,11 +143,14 @@ def check_walk(subject: Subject, impedance: Impedance, *, cycles: int = CYCLES, 
     # the limit cycle's torque: the hand-set start's knee rate through STF's damping is not the gait's
     settled = tr.t_s >= t_from
     torque = float(np.abs(tr.torque_nm[settled]).max()) / subject.body_mass_kg
+    if rec.touching.shape != (tr.t_s.size, len(SPHERES)):
+        raise RuntimeError(f"foot record of {rec.touching.shape} ticks x spheres does not match the trace's "
+                           f"{tr.t_s.size} ticks")
+    # SPHERES: right heel, right toe (the prosthetic side, knee 0), left heel, left toe (knee 1)
     n_scuff = sum(scuffs(tr.phase[:, side], rec.touching[:, 2 * side:2 * side + 2], tr.t_s, t_from)
                   for side in (0, 1))
     if n_scuff:
         out.append(f"{n_scuff} foot scuffs in swing")
-    assert len(SPHERES) == 4
     slips = rec.slips_m(t_from)
     slip = float(slips.max() * 1000.0) if slips.size else nan
     if max_torque_nm_per_kg is not None and torque > max_torque_nm_per_kg:
