@@ -130,8 +130,8 @@ def ranges(
         "--continuous", help="Footed walkers (MuJoCo): judge each change by a continuous walk of the "
         "prosthetic knee (no fall, no phase ringing, no foot scuff, no buckle, no slip over 5 mm, knee "
         "torque under the leg's cap), not by the episodic cycle's clean window; prints every walk.")] = False,
-    phase: Annotated[list[str] | None, typer.Option(
-        help="With --continuous: scan only these phases (STF, STE, SWF, SWE; repeatable).")] = None,
+    phase: Annotated[Literal["all", "STF", "STE", "SWF", "SWE"], typer.Option(
+        help="With --continuous: scan only this phase's three parameters.")] = "all",
 ) -> None:
     """One-parameter-at-a-time scan of where the nominal cycle stays clean (Markdown table)."""
     from kneetune.sim.feasibility import format_scans, scan_ranges
@@ -146,11 +146,7 @@ def ranges(
             from kneetune.phases import PHASES
             from kneetune.sim.foot_ranges import format_footed_scans, scan_footed_ranges
 
-            names = tuple(p.name for p in PHASES)
-            chosen = tuple(x.upper() for x in phase) if phase else names
-            bad = [x for x in chosen if x not in names]
-            if bad:
-                raise ValueError(f"--phase {bad[0]} is not one of {', '.join(names)}")
+            chosen = tuple(p.name for p in PHASES) if phase == "all" else (phase,)
             if s.foot is None:
                 raise ValueError(f"--continuous scans a footed walker (adult, adult-foot-symmetric), not {subject!r}")
             if backend != "mujoco":
