@@ -140,6 +140,8 @@ def _mujoco_replay(sim: WalkingSimulator, subject: Subject, run: WalkResult, rep
     dt, dtp = 1.0 / subject.control_rate_hz, float(m.opt.timestep)
     ends = np.rint((tr.t_s + dt) / dtp).astype(np.int64)  # the loop's step count after each tick
     per_tick = np.diff(np.concatenate(([0], ends)))
+    if phys.reference_start != 0:
+        raise ValueError("the rollout ceiling replays a walk from its reset; this one restored another pace")
     ref, _ = phys.hip_reference()
     ctrl = np.zeros((1, n_steps, m.nu))
     ctrl[0, :, 0:2] = ref[:n_steps]

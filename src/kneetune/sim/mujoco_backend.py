@@ -82,16 +82,21 @@ class MujocoPhysics:
         self._ff = subject.hip_servo.kv_nms_per_rad / subject.hip_servo.kp_nm_per_rad
         self._variation = GaitVariation()
         #: servo control per physics step: q_ref + (kv / kp) qdot_ref, both hips; rows
-        #: [0, _ref_len) of _ref_buf are valid (the compiled loop reads the buffer)
+        #: rows [_ref_from, _ref_len) of _ref_buf are valid, indexed by physics step (the compiled
+        #: loop reads the buffer); rows before _ref_from are never read: both loops read from the
+        #: current step on, and a restore to an earlier step fills them first
         self._ref_buf = np.empty((0, 2))
+        self._ref_from = 0
         self._ref_len = 0
-        #: the same rows as Python floats, filled on demand (the Python loop's fast path)
+        #: the same rows as Python floats from _ref_from on, filled on demand (the Python loop's fast path)
         self._hip_ref: list[list[float]] = []
         self._step = 0
         self._force = (0.0, 0.0)
 
-    def _clear_hip_reference(self) -> None:
-        self._ref_len = 0
+    def _clear_hip_reference(self, from_step: int = 0) -> None:
+        """Forget the hip reference; the next rows start at physics step ``from_step``."""
+        self._ref_from = from_step
+        self._ref_len = from_step
         self._hip_ref = []
 
     def _extend_hip_reference(self, n_steps: int) -> None:
@@ -109,22 +114,23 @@ class MujocoPhysics:
         end = start + n_steps
         if end > len(self._ref_buf):
             grown = np.empty((max(end, 2 * len(self._ref_buf)), 2))
-            grown[:start] = self._ref_buf[:start]
+            grown[self._ref_from:start] = self._ref_buf[self._ref_from:start]
             self._ref_buf = grown
         self._ref_buf[start:end] = chunk
         self._ref_len = end
 
     def _hip_reference_list(self) -> list[list[float]]:
         ref = self._hip_ref
-        if len(ref) < self._ref_len:
-            ref.extend(self._ref_buf[len(ref):self._ref_len].tolist())
+        have = self._ref_from + len(ref)
+        if have < self._ref_len:
+            ref.extend(self._ref_buf[have:self._ref_len].tolist())
         return ref
 
     def reset(self, variation: GaitVariation) -> Observation:
         s = self._subject
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        if variation != self._variation or self._ref_len == 0:
+        if variation != self._variation or self._ref_len == 0 or self._ref_from > 0:
             self._variation = variation
             self._clear_hip_reference()
             self._extend_hip_reference(int(_CHUNK_S / self._dt) * 2)
@@ -160,10 +166,13 @@ class MujocoPhysics:
             raise ValueError("a MuJoCo snapshot can only be restored on a model of the same subject")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)  # clears warnings and everything outside the state
-        if snapshot.variation != self._variation or self._ref_len == 0:
+        if snapshot.variation != self._variation or self._ref_len == 0 or snapshot.step < self._ref_from:
+            # only the rows from the snapshot's step on: a walk that changes its pace every cycle
+            # restores at ever later steps, and filling the rows from step 0 made each restore
+            # cost as much as the whole walk so far
             self._variation = snapshot.variation
-            self._clear_hip_reference()
-            self._extend_hip_reference(max(int(_CHUNK_S / self._dt) * 2, snapshot.step + 1))
+            self._clear_hip_reference(snapshot.step)
+            self._extend_hip_reference(int(_CHUNK_S / self._dt) * 2)
         mujoco.mj_setState(m, d, snapshot.state, _STATE_SPEC)
         self._step = snapshot.step
         self._force = snapshot.foot_force_n
@@ -190,11 +199,12 @@ class MujocoPhysics:
         if self._step + n >= self._ref_len:
             self._extend_hip_reference(self.reference_chunk(n))
         ref = self._hip_reference_list()
+        base = self._ref_from
         step = mujoco.mj_step
         sd = d.sensordata
         ir, il = self._touch
         fr = fl = 0.0
-        for k in range(self._step, self._step + n):
+        for k in range(self._step - base, self._step - base + n):
             ctrl[0:2] = ref[k]
             step(m, d)
             fr += sd[ir]
@@ -220,8 +230,14 @@ class MujocoPhysics:
 
     def hip_reference(self) -> tuple[NDArray[np.float64], int]:
         """The hip-reference buffer (rows: physics steps; columns: right, left) and
-        how many of its rows are valid.  Extending may replace the buffer."""
+        the end of its valid rows (valid from the current step on; the rows of the steps
+        before a restore may be unfilled).  Extending may replace the buffer."""
         return self._ref_buf, self._ref_len
+
+    @property
+    def reference_start(self) -> int:
+        """The first physics step whose hip-reference row is filled (0 unless a restore changed the pace)."""
+        return self._ref_from
 
     @property
     def step_count(self) -> int:
