@@ -15,12 +15,13 @@ def foot():
 
 def test_the_footed_adult_walks_the_direct_leg_at_its_own_control_rate(foot):
     """With a torque limit far above anything the nominal asks (10 N m/kg) and the papers'
-    two-foot FSM the leg walks the footed adult without a fall, at 900 Hz."""
+    two-foot FSM the leg walks the footed adult without a fall, at 900 Hz (``rate_hz`` 900:
+    one physics tick per control tick; the default is 300 Hz, tests/hardware/test_leg_rate.py)."""
     from kneetune.hardware.limits import CommandLimits
 
     limits = CommandLimits.for_subject(foot.impedance_range, foot.knee_range_rad,
                                        max_torque_nm=10.0 * foot.body_mass_kg, rate_hz=foot.control_rate_hz)
-    settings = LegSettings(fsm="two-foot", limits=limits)
+    settings = LegSettings(fsm="two-foot", limits=limits, rate_hz=foot.control_rate_hz)
     assert DirectLeg(foot, foot.nominal_impedance, settings).plant.rate_hz == foot.control_rate_hz == 900.0
     w = direct_walker(foot, foot.nominal_impedance, settings)
     cycles = [w.walk(foot.nominal_impedance) for _ in range(6)]
@@ -31,11 +32,12 @@ def test_the_footed_adult_walks_the_direct_leg_at_its_own_control_rate(foot):
     assert np.all(err[:, 0] <= 0.3975 / 2 + 1e-9)  # K within half a device unit, as on the point-footed leg
 
 
-def test_a_nan_encoder_on_the_footed_leg_commands_the_safe_state_on_the_same_tick(foot):
+@pytest.mark.parametrize("rate", [900.0, 300.0])
+def test_a_nan_encoder_on_the_footed_leg_commands_the_safe_state_on_the_same_tick(foot, rate):
     from kneetune.hardware.shm import COL
     from kneetune.hardware.supervisor import SupervisorConfig
 
-    leg = DirectLeg(foot, foot.nominal_impedance, LegSettings(), fault=FaultSpec(Fault.NAN_ENCODER, 1.5))
+    leg = DirectLeg(foot, foot.nominal_impedance, LegSettings(rate_hz=rate), fault=FaultSpec(Fault.NAN_ENCODER, 1.5))
     while leg.running():
         leg.pump()
     rows = leg.ring.rows(0, leg.ring.count)
@@ -43,10 +45,10 @@ def test_a_nan_encoder_on_the_footed_leg_commands_the_safe_state_on_the_same_tic
     tripped = np.flatnonzero(sup != 0)
     assert tripped.size, "the supervisor never tripped"
     first = leg.plant.fault_first_tick
-    assert first == round(1.5 * foot.control_rate_hz)  # leg time runs at the footed walker's 900 Hz
+    assert first == round(1.5 * rate)  # leg time runs at the leg's control rate
     assert int(tick[tripped[0]]) == first  # the same tick as the first faulty reading
     np.testing.assert_array_equal(k_cmd[tripped[0]:], SupervisorConfig().safe_stiffness_nm_per_rad)
-    assert len(tick) - tripped[0] == round(0.5 * foot.control_rate_hz) + 1  # held 0.5 s, then stopped
+    assert len(tick) - tripped[0] == round(0.5 * rate) + 1  # held 0.5 s, then stopped
 
 
 @pytest.mark.parametrize("fsm", ["prosthesis", "two-foot"])

@@ -6,7 +6,7 @@ import contextlib
 import dataclasses
 import sys
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import typer
 
@@ -23,6 +23,9 @@ from kneetune.cli.common import (
 from kneetune.cli.subject import ANY_SUBJECT_HELP
 from kneetune.experiment.config import MAX_SEED, MAX_TRIALS
 
+if TYPE_CHECKING:
+    from kneetune.hardware.direct import LegSettings
+
 EXIT_SIGINT = 130
 MAX_LEG_CYCLES = 10_000
 MAX_SAMPLES = 100_000
@@ -38,8 +41,22 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 
 #: why the leg commands default to the point-footed adult (docs/hardware.md, "The footed adult")
-LEG_DEFAULT_HELP = (" Default: adult-compass: the footed adult's nominal knee torque exceeds the leg's 2 N m/kg "
-                    "limit and it falls on the virtual leg.")
+LEG_DEFAULT_HELP = (" Default: adult-compass, the walker the leg's first sections were measured on.")
+RateHz = Annotated[float | None, typer.Option(
+    "--rate-hz", help="the leg's control rate [Hz], 100-1000, a whole fraction of the walker's own rate (the "
+                      "virtual walker takes that many of its ticks per control tick). Default: 300 Hz "
+                      "(the footed adult's 900-Hz walker: 3 physics ticks per control tick)", show_default=False)]
+
+
+def _leg_settings(subject: str, mass_kg: float | None, height_m: float | None, rate_hz: float | None,
+                  fsm: str = "prosthesis") -> LegSettings:
+    """The leg's settings, with the rate checked against the walker (ValueError: one line)."""
+    from kneetune.hardware.direct import LegSettings, leg_rate_hz
+    from kneetune.subjects import make_subject
+
+    settings = LegSettings(fsm=fsm, rate_hz=rate_hz)
+    leg_rate_hz(make_subject(subject, mass_kg=mass_kg, height_m=height_m), settings)
+    return settings
 
 
 def _sdk() -> None:
@@ -69,12 +86,12 @@ def leg_run(
                                                     "sdk-error or control-stall at T_S seconds")] = None,
     fast: Annotated[bool, typer.Option("--fast", help="unpaced: as fast as the machine allows (no timing figures)")]
     = False,
+    rate_hz: RateHz = None,
     out: Annotated[Path | None, typer.Option(help="directory for the per-cycle Parquet logs")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Run a tuning trial through the whole hardware path: control, tuner and watchdog processes."""
     from kneetune.experiment.config import ExperimentConfig
-    from kneetune.hardware.direct import LegSettings
     from kneetune.hardware.plant import FaultSpec
     from kneetune.hardware.trial import leg_tuners
 
@@ -82,8 +99,11 @@ def leg_run(
         fail("give exactly one of --virtual and --config leg.toml")
     if tuner not in leg_tuners():
         fail(f"--tuner {tuner!r} is not one of {', '.join(leg_tuners())} (the tuners that run on a leg)")
+    if config is not None and rate_hz is not None:
+        fail("--rate-hz is for the virtual leg: a real leg's rate is leg.toml's rate_hz")
     with user_errors():
         fault = FaultSpec.parse(inject) if inject else None
+        settings = _leg_settings(subject, mass_kg, height_m, rate_hz, fsm=fsm)
     output_dir(out, "--out")
     if config is not None:  # the leg.toml (limits within the actuator's ceilings) before anything else
         with user_errors():
@@ -97,7 +117,6 @@ def leg_run(
     with user_errors():
         cfg = ExperimentConfig(tuner=tuner, subject=subject, mass_kg=mass_kg, height_m=height_m, seed=seed)
         cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=max_cycles))
-        settings = LegSettings(fsm=fsm)
         from kneetune.hardware.run import Interrupted, RunOptions, run_virtual_leg
 
         try:
@@ -133,11 +152,17 @@ def leg_check(
     subject: Annotated[AnySubjectName, typer.Option(help="Virtual leg: " + ANY_SUBJECT_HELP + LEG_DEFAULT_HELP)
                        ] = "adult-compass",
     samples: Annotated[int, typer.Option(min=1, max=MAX_SAMPLES, help="reads per sensor")] = 30,
+    rate_hz: RateHz = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
     """Read every sensor and report units and signs before anything moves (nothing is commanded)."""
     if virtual == (config is not None):
         fail("give exactly one of --virtual and --config leg.toml")
+    if virtual:
+        with user_errors():
+            _leg_settings(subject, None, None, rate_hz)
+    elif rate_hz is not None:
+        fail("--rate-hz is for the virtual leg: a real leg's rate is leg.toml's rate_hz")
     leg_cfg = None
     if config is not None:  # the leg.toml and its device files before the SDK is touched
         with user_errors():
@@ -151,7 +176,7 @@ def leg_check(
         if leg_cfg is None:
             from kneetune.hardware.check import check_virtual
 
-            readings = check_virtual(subject, samples)
+            readings = check_virtual(subject, samples, rate_hz)
         else:
             from kneetune.hardware.check import check_leg
             from kneetune.hardware.config import real_devices
@@ -193,6 +218,7 @@ def bench_leg(
     = "",
     faults_only: Annotated[bool, typer.Option("--faults-only", help="only the fault reactions in control ticks "
                                                                     "(section 'leg-faults')")] = False,
+    rate_hz: RateHz = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Loop rate and p99 with a tuner process, fault reactions, tuners on the virtual leg vs direct (BENCHMARKS.md
@@ -205,13 +231,16 @@ def bench_leg(
     if bad:
         fail(f"--tuners {tuners!r}: {bad[0]!r} is not one of {', '.join(leg_tuners())}")
     output_file(out, "--out", readable=True)
+    with user_errors():
+        settings = _leg_settings(subject, None, None, rate_hz)
+    rate_opt = f" --rate-hz {rate_hz:g}" if rate_hz is not None else ""
     _sdk()
     if faults_only:
         from kneetune.hardware.fault_bench import run_fault_benchmark
 
         with user_errors():
             faults = run_fault_benchmark(out, subject=subject, command=f"kneetune bench leg --faults-only --subject "
-                                                                         f"{subject}")
+                                                                         f"{subject}{rate_opt}", settings=settings)
         if json_out:
             print_json(faults)
         else:
@@ -220,10 +249,10 @@ def bench_leg(
     from kneetune.hardware.bench import run_leg_benchmark
 
     command = (f"kneetune bench leg --subject {subject} --seconds {seconds:g} --trials {trials} "
-               f"--max-cycles {max_cycles} --tuners {','.join(names)}")
+               f"--max-cycles {max_cycles} --tuners {','.join(names)}{rate_opt}")
     with user_errors():
         res = run_leg_benchmark(out, subject=subject, seconds=seconds, trials=trials, max_cycles=max_cycles,
-                                command=command, tuners=names)
+                                command=command, tuners=names, settings=settings)
     if json_out:
         print_json(res)
         return

@@ -87,8 +87,11 @@ def check_leg(io: LegIO, *, samples: int = 30, body_weight_n: float | None = Non
     return out
 
 
-def check_virtual(subject_name: str = "adult-compass", samples: int = 30) -> list[Reading]:
-    """``leg check`` on the virtual leg's SDK devices (the walker at its initial state)."""
+def check_virtual(subject_name: str = "adult-compass", samples: int = 30,
+                  rate_hz: float | None = None) -> list[Reading]:
+    """``leg check`` on the virtual leg's SDK devices (the walker at its initial state), at the leg's
+    control rate (``rate_hz``; None: the default, :func:`~kneetune.hardware.direct.leg_rate_hz`)."""
+    from kneetune.hardware.direct import LegSettings, leg_rate_hz
     from kneetune.hardware.io import SdkLegIO
     from kneetune.hardware.plant import VirtualPlant, new_registers
     from kneetune.hardware.virtual_sdk import virtual_devices
@@ -96,7 +99,8 @@ def check_virtual(subject_name: str = "adult-compass", samples: int = 30) -> lis
     from kneetune.subjects import make_subject
 
     s = make_subject(subject_name)
-    plant = VirtualPlant(s, make_physics("mujoco", s), new_registers())
+    plant = VirtualPlant(s, make_physics("mujoco", s), new_registers(),
+                         rate_hz=leg_rate_hz(s, LegSettings(rate_hz=rate_hz)))
     act, enc, cell, _ = virtual_devices(plant, other_foot=False)
     io = SdkLegIO(act, enc, cell, units=plant.units, plant=plant)
     for dev in (act, enc, cell):

@@ -12,6 +12,7 @@ where the SDK is not installed.  :func:`direct_walker` wraps it as a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -46,10 +47,53 @@ class LegSettings:
     """The actpack's own torque limit (its current limit); None: the limits' max_torque_nm x 1.2."""
     quantise: bool = True
     """Render the Dephy device units (False: exact gains, for comparisons)."""
+    rate_hz: float | None = None
+    """The leg's control rate [Hz] (loop, limiter, supervisor, watchdog); None: :func:`leg_rate_hz`'s
+    default.  The virtual plant takes ``subject rate / rate_hz`` physics ticks per control tick."""
 
     def __post_init__(self) -> None:
         if self.fsm not in FSM_RULES:
             raise ValueError(f"fsm {self.fsm!r} is not one of {', '.join(FSM_RULES)}")
+        r = self.rate_hz
+        if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r)
+                              or not LEG_RATE_RANGE_HZ[0] <= r <= LEG_RATE_RANGE_HZ[1]):
+            raise ValueError(f"leg rate_hz = {r!r} is outside [{LEG_RATE_RANGE_HZ[0]:g}, "
+                             f"{LEG_RATE_RANGE_HZ[1]:g}] Hz")
+
+
+#: the control rates a leg may run at [Hz]: a powered prosthesis' controller runs at 0.1-1 kHz (the
+#: Open-Source Leg's SDK 3.5.0 example loop ``robots/osl.py`` at 200 Hz, its Dephy actuator streams at
+#: 500 Hz by default, and its SoftRealtimeLoop held 997 Hz at 1 kHz: shared/reference/simulation-notes.md)
+LEG_RATE_RANGE_HZ = (100.0, 1000.0)
+#: the leg's default control rate: what a controller on a host that is not real-time holds with its
+#: watchdog (2.5 periods = 8.3 ms; docs/hardware.md "The footed adult"); a walker whose own rate is
+#: not a multiple of it runs the leg at its own rate
+DEFAULT_LEG_RATE_HZ = 300.0
+
+
+def leg_rate_hz(subject: Subject, settings: LegSettings | None = None) -> float:
+    """The leg's control rate for ``subject`` (``settings.rate_hz`` or the default), checked to divide the
+    walker's control rate (its physics tick: the person's FSMs, the intact knee and ankles) into a whole
+    number of physics ticks per control tick (:func:`physics_ticks_per_tick`)."""
+    rate = settings.rate_hz if settings is not None and settings.rate_hz is not None else None
+    own = subject.control_rate_hz
+    if rate is None:
+        n = own / DEFAULT_LEG_RATE_HZ
+        return DEFAULT_LEG_RATE_HZ if abs(n - round(n)) < 1e-9 and round(n) >= 1 else own
+    physics_ticks_per_tick(subject, rate)
+    return float(rate)
+
+
+def physics_ticks_per_tick(subject: Subject, rate_hz: float) -> int:
+    """Physics ticks of ``subject`` (at its ``control_rate_hz``) per leg control tick at ``rate_hz``."""
+    own = subject.control_rate_hz
+    n = own / rate_hz
+    if n < 1 - 1e-9 or abs(n - round(n)) > 1e-9:
+        whole = ", ".join(f"{own / k:g}" for k in range(1, 11) if LEG_RATE_RANGE_HZ[0] <= own / k
+                          and abs(own / k - round(own / k)) < 1e-9)
+        raise ValueError(f"leg rate_hz = {rate_hz:g} must divide {subject.name}'s control rate of {own:g} Hz into "
+                         f"whole physics ticks: one of {whole} Hz")
+    return int(round(n))
 
 
 #: the virtual leg's torque limit per kg of body mass (2 N m/kg: 140 N m at 70 kg, the Open-Source
@@ -57,14 +101,14 @@ class LegSettings:
 LEG_TORQUE_CAP_NM_PER_KG = 2.0
 
 
-def subject_limits(subject: Subject, **overrides: float | bool) -> CommandLimits:
+def subject_limits(subject: Subject, settings: LegSettings | None = None, **overrides: float | bool) -> CommandLimits:
     """The virtual leg's command limits for a simulated subject: caps at the top of its admissible
     range, torque limit :data:`LEG_TORQUE_CAP_NM_PER_KG` (the walkers' nominal cycles peak below
     1.4 N m/kg: the footed walker's nominal is searched under that bound,
     :data:`kneetune.sim.continuous_gait.MAX_KNEE_TORQUE_NM_PER_KG`)."""
     return CommandLimits.for_subject(
         subject.impedance_range, subject.knee_range_rad, max_torque_nm=LEG_TORQUE_CAP_NM_PER_KG * subject.body_mass_kg,
-        rate_hz=subject.control_rate_hz, **overrides,
+        rate_hz=leg_rate_hz(subject, settings), **overrides,
     )
 
 
@@ -76,14 +120,19 @@ def make_rule(subject: Subject, fsm: str) -> TransitionRule | None:
     raise ValueError(f"fsm {fsm!r} is not one of {', '.join(FSM_RULES)}")
 
 
-def make_fsm(subject: Subject, fsm: str, initial: Impedance) -> FsmImpedanceController:
-    return FsmImpedanceController(initial, subject.fsm, initial_phase=Phase.STF, rate_hz=subject.control_rate_hz,
+def make_fsm(subject: Subject, fsm: str, initial: Impedance, rate_hz: float | None = None) -> FsmImpedanceController:
+    """The prosthesis' FSM at the leg's control rate (``rate_hz``; None: the subject's)."""
+    return FsmImpedanceController(initial, subject.fsm, initial_phase=Phase.STF,
+                                  rate_hz=subject.control_rate_hz if rate_hz is None else rate_hz,
                                   rule=make_rule(subject, fsm))
 
 
 def control_config(subject: Subject, settings: LegSettings, **kw: float | int) -> ControlConfig:
-    limits = settings.limits or subject_limits(subject)
-    return ControlConfig(rate_hz=subject.control_rate_hz, limits=limits, supervisor=settings.supervisor,
+    rate = leg_rate_hz(subject, settings)
+    limits = settings.limits or subject_limits(subject, settings)
+    if limits.rate_hz != rate:
+        limits = dataclasses.replace(limits, rate_hz=rate)
+    return ControlConfig(rate_hz=rate, limits=limits, supervisor=settings.supervisor,
                          **kw)  # type: ignore[arg-type]
 
 
@@ -103,12 +152,13 @@ class DirectLeg:
         self.registers = new_registers()
         units = DephyUnits(s.gear_ratio) if s.quantise else _ExactUnits(s.gear_ratio)
         self.plant = VirtualPlant(subject, make_physics("mujoco", subject), self.registers, units=units,
-                                  torque_limit_nm=s.torque_limit_nm or 1.2 * cfg.limits.max_torque_nm, fault=fault)
+                                  torque_limit_nm=s.torque_limit_nm or 1.2 * cfg.limits.max_torque_nm, fault=fault,
+                                  rate_hz=cfg.rate_hz)
         self.ring = Ring.local()
         self.mailbox = Mailbox.local()
         self.status = Status.local()
         io = PlantIO(self.plant, other_foot=s.fsm == "two-foot")
-        self.loop = ControlLoop(io, make_fsm(subject, s.fsm, initial), cfg,
+        self.loop = ControlLoop(io, make_fsm(subject, s.fsm, initial, cfg.rate_hz), cfg,
                                 subject.impedance_range, initial, self.ring, self.mailbox, self.status,
                                 fault_tick=lambda: self.plant.fault_first_tick, wall=_ZeroClock())
         self.loop.start()

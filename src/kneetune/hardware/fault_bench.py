@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.hardware.direct import DirectLeg, LegSettings
+from kneetune.hardware.direct import DirectLeg, LegSettings, leg_rate_hz
 from kneetune.hardware.plant import Fault, FaultSpec
 from kneetune.hardware.supervisor import SupervisorConfig, Trip
 
@@ -40,12 +40,12 @@ def _cfg(subject: str, seed: int, max_cycles: int = 60) -> ExperimentConfig:
     return dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=max_cycles))
 
 
-def _cycle_ticks(subject: Any, after_tick: int) -> int:
+def _cycle_ticks(subject: Any, after_tick: int, settings: LegSettings) -> int:
     """Ticks of the nominal impedance's gait cycle after ``after_tick`` (direct leg, no fault)."""
-    leg = DirectLeg(subject, subject.nominal_impedance, LegSettings())
+    leg = DirectLeg(subject, subject.nominal_impedance, settings)
     strikes: list[int] = []
     hs = leg.loop.heel_strikes
-    while len(strikes) < 2 and leg.running() and leg.tick < after_tick + 10 * int(subject.control_rate_hz):
+    while len(strikes) < 2 and leg.running() and leg.tick < after_tick + 10 * int(leg.loop.config.rate_hz):
         leg.loop.tick(leg.tick, 0.0, 0.0)
         leg.tick += 1
         if leg.loop.heel_strikes != hs:
@@ -57,18 +57,20 @@ def _cycle_ticks(subject: Any, after_tick: int) -> int:
     return strikes[1] - strikes[0]
 
 
-def frozen_sweep(subject_name: str, *, start_tick: int = 900, step: int = 3) -> dict[str, Any]:
+def frozen_sweep(subject_name: str, *, start_tick: int = 900, step: int = 3,
+                 settings: LegSettings | None = None) -> dict[str, Any]:
     """The frozen-encoder reaction over injection times across one gait cycle of the nominal impedance."""
     from kneetune.subjects import make_subject
 
     s = make_subject(subject_name)
+    settings = settings or LegSettings()
+    rate = leg_rate_hz(s, settings)
     thr = SupervisorConfig().frozen_motion_rad
-    cycle_ticks = _cycle_ticks(s, start_tick)
+    cycle_ticks = _cycle_ticks(s, start_tick, settings)
     from_fault: list[int | None] = []
     from_wrong: list[int] = []
     for f in range(start_tick, start_tick + cycle_ticks, step):
-        leg = DirectLeg(s, s.nominal_impedance, LegSettings(), fault=FaultSpec(Fault.FROZEN_ENCODER,
-                                                                                f / s.control_rate_hz))
+        leg = DirectLeg(s, s.nominal_impedance, settings, fault=FaultSpec(Fault.FROZEN_ENCODER, f / rate))
         p = leg.plant
         wrong = None
         while leg.tick < f + 3 * cycle_ticks and not leg.loop.supervisor.tripped and leg.running():
@@ -102,28 +104,30 @@ def leg_section_name(base: str, subject: str) -> str:
 
 
 def run_faults(subject: str = "adult-compass", *, at_s: float = 3.0, seed: int = 0, stall_repeats: int = 5,
-               sweep_step: int = 3) -> dict[str, Any]:
+               sweep_step: int = 3, settings: LegSettings | None = None) -> dict[str, Any]:
     from kneetune.hardware.run import RunOptions, run_virtual_leg
+
+    settings = settings or LegSettings()
 
     load0 = os.getloadavg()[0]
     rows: list[dict[str, Any]] = []
     for fault in (Fault.NAN_ENCODER, Fault.SDK_ERROR, Fault.FROZEN_ENCODER, Fault.TUNER_STALL):
-        out = run_virtual_leg(_cfg(subject, seed), LegSettings(), RunOptions(paced=False, fault=FaultSpec(fault, at_s)))
+        out = run_virtual_leg(_cfg(subject, seed), settings, RunOptions(paced=False, fault=FaultSpec(fault, at_s)))
         rows.append({"fault": fault.value, "paced": False, "trips": out["watchdog_trips"],
                      "exit_code": out["exit_code"], "stopped": out["stopped"]})
     stall = []
     for _ in range(stall_repeats):
-        out = run_virtual_leg(_cfg(subject, seed, 40), LegSettings(),
+        out = run_virtual_leg(_cfg(subject, seed, 40), settings,
                               RunOptions(paced=True, fault=FaultSpec(Fault.CONTROL_STALL, 1.0)))
         wd = [t for t in out["watchdog_trips"] if t["source"] == "watchdog"]
         stall.append({"ticks": wd[0]["safe_within_ticks"] if wd else None,
                       "wall_ms": wd[0].get("wall_ms") if wd else None, "exit_code": out["exit_code"],
                       "realtime_priority": out["realtime_priority"]})
-    sweep = frozen_sweep(subject, step=sweep_step)
+    sweep = frozen_sweep(subject, step=sweep_step, settings=settings)
     from kneetune.subjects import make_subject
 
     return {"subject": subject, "at_s": at_s, "faults": rows, "control_stall": stall, "frozen_sweep": sweep,
-            "load": (load0, os.getloadavg()[0]), "rate_hz": make_subject(subject).control_rate_hz}
+            "load": (load0, os.getloadavg()[0]), "rate_hz": leg_rate_hz(make_subject(subject), settings)}
 
 
 def _span(values: list[int]) -> str:
@@ -179,9 +183,10 @@ def faults_section(res: dict[str, Any], command: str) -> str:
 
 def run_fault_benchmark(out: str | Path, *, subject: str = "adult-compass",
                         command: str = "kneetune bench leg --faults-only",
-                        stall_repeats: int = 5, sweep_step: int = 3) -> dict[str, Any]:
+                        stall_repeats: int = 5, sweep_step: int = 3,
+                        settings: LegSettings | None = None) -> dict[str, Any]:
     from kneetune.report.benchmarks_md import update_section
 
-    res = run_faults(subject, stall_repeats=stall_repeats, sweep_step=sweep_step)
+    res = run_faults(subject, stall_repeats=stall_repeats, sweep_step=sweep_step, settings=settings)
     update_section(out, leg_section_name("leg-faults", subject), faults_section(res, command))
     return res

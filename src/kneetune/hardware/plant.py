@@ -4,13 +4,18 @@ Everything on the far side of the actuator and sensor interfaces:
 
 * the walker, any :class:`~kneetune.sim.physics.Physics` (the MuJoCo walker),
   stepped one control tick at a time in lockstep with the control loop's
-  clock (leg time ``t = tick / rate``, never the wall clock);
+  clock (leg time ``t = tick / rate``, never the wall clock).  A control
+  tick is ``ticks_per_tick`` of the walker's own ticks (its
+  ``control_rate_hz``: the footed adult's 900 Hz under a 300 Hz leg takes 3);
 * the intact knee: its own FSM impedance controller at the subject's intact
-  impedance (part of the person, not of the prosthesis);
+  impedance (part of the person, not of the prosthesis), at the walker's own
+  rate, like the ankles' FSMs inside the footed walker's physics;
 * the actpack: it renders ``torque = -(K (theta - theta_e) + B omega)`` from
   its **device registers** (mode, stiffness and damping units, equilibrium
   counts; :mod:`kneetune.hardware.dephy`) at the true joint state, held over
-  the tick, clipped at ``torque_limit_nm`` (its current limit).  The
+  each walker tick, clipped at ``torque_limit_nm`` (its current limit): the
+  registers (the host's command) are held over the control tick and the
+  firmware closes the impedance loop on the joint state in between.  The
   registers are a shared array: the watchdog process writes the safe state
   into them when the control process stops ticking;
 * the sensors: a joint encoder (angle, velocity), the motor encoder (the
@@ -22,8 +27,8 @@ Everything on the far side of the actuator and sensor interfaces:
   state (the person gets up); :attr:`falls` counts them.
 
 The walker advances exactly as in :func:`kneetune.sim.runner.run_episode`,
-so with the limiter and quantisation switched off a cycle here equals the
-runner's continuous cycle.
+so with the limiter and quantisation switched off and one walker tick per
+control tick a cycle here equals the runner's continuous cycle.
 """
 
 from __future__ import annotations
@@ -112,9 +117,15 @@ class VirtualPlant:
         torque_limit_nm: float = math.inf,
         fault: FaultSpec | None = None,
         variation: GaitVariation = NOMINAL_GAIT,
+        rate_hz: float | None = None,
     ) -> None:
+        """``rate_hz``: the leg's control rate (None: the walker's own, one walker tick per control tick)."""
         if registers.shape != (REG_N,):
             raise ValueError(f"device registers must have shape ({REG_N},), got {registers.shape}")
+        own = subject.control_rate_hz
+        n = 1.0 if rate_hz is None else own / rate_hz
+        if not (math.isfinite(n) and n >= 1 - 1e-9 and abs(n - round(n)) < 1e-9):
+            raise ValueError(f"leg rate_hz = {rate_hz} must divide the walker's rate of {own:g} Hz")
         self.subject = subject
         self.physics = physics
         self.registers = registers
@@ -122,25 +133,26 @@ class VirtualPlant:
         self.torque_limit_nm = torque_limit_nm
         self.fault = fault
         self.variation = variation
-        self.rate_hz = subject.control_rate_hz
-        self._dt = 1.0 / self.rate_hz
+        self.ticks_per_tick = int(round(n))  #: walker ticks per control tick
+        self.rate_hz = own / self.ticks_per_tick  #: the leg's control rate
+        self._dt = 1.0 / own  #: the walker's tick
         self._fall_height = subject.fall_height_m
         self._timeout = subject.heel_strike_timeout
-        self._fault_tick = -1 if fault is None else int(math.ceil(fault.at_s * self.rate_hz - 1e-9))
+        self._fault_tick = -1 if fault is None else int(math.ceil(fault.at_s * self.rate_hz - 1e-9))  # leg ticks
         self.fault_first_tick = -1  #: tick at which the injected fault first showed in a reading
         self.falls = 0
         self.tick = 0  #: control ticks since start (leg time = tick / rate)
         self.torque_nm = 0.0
         self._frozen = (math.nan, math.nan)
         self._intact = FsmImpedanceController(
-            subject.intact_impedance, subject.fsm, initial_phase=Phase.SWF, rate_hz=self.rate_hz
+            subject.intact_impedance, subject.fsm, initial_phase=Phase.SWF, rate_hz=own
         )
         self._restart()
 
     # -- walker ------------------------------------------------------------------
     def _restart(self) -> None:
         self._obs = self.physics.reset(self.variation)
-        self._i = 0  # ticks since the walker (re)started
+        self._i = 0  # walker ticks since the walker (re)started
         self._intact.reset(0.0)
         self._last_contact_i = 0
         self._contact = self._obs.foot_right_force_n > CONTACT_N
@@ -148,14 +160,25 @@ class VirtualPlant:
 
     @property
     def t_s(self) -> float:
-        return self.tick * self._dt
+        return self.tick * (1.0 / self.rate_hz)
 
     @property
     def observation(self) -> Observation:
         return self._obs
 
     def advance(self) -> None:
-        """Render the registers' impedance over one control tick and step the walker."""
+        """Render the registers' impedance over one control tick (``ticks_per_tick`` walker ticks, the
+        registers held) and step the walker; a fall restarts it at once (the rest of the tick is not walked)."""
+        self.tick += 1
+        for _ in range(self.ticks_per_tick):
+            if self._step():
+                self.falls += 1
+                self._restart()
+                return
+        self._read()
+
+    def _step(self) -> bool:
+        """One walker tick; True if the walker fell."""
         o = self._obs
         reg = self.registers
         if reg[REG_MODE] == MODE_IMPEDANCE:
@@ -175,23 +198,17 @@ class VirtualPlant:
         )
         self._obs = self.physics.advance(t + self._dt, tau, tau_l)
         self._i += 1
-        self.tick += 1
         o = self._obs
         contact = o.foot_right_force_n > CONTACT_N
         if contact and not self._contact:
             self._last_contact_i = self._i
         self._contact = contact
-        fell = (
+        return (
             not math.isfinite(o.knee_right_rad + o.knee_left_rad + o.knee_right_rate_rad_per_s
                               + o.knee_left_rate_rad_per_s + o.pelvis_height_m)
             or o.pelvis_height_m < self._fall_height
             or (self._i - self._last_contact_i) * self._dt > self._timeout
         )
-        if fell:
-            self.falls += 1
-            self._restart()
-        else:
-            self._read()
 
     # -- sensors -----------------------------------------------------------------
     def _read(self) -> None:

@@ -1,7 +1,8 @@
 """``kneetune leg run --virtual``: one tuning trial on the virtual leg's processes, and its JSON.
 
 The JSON object: ``{virtual, subject, tuner, success, tuning_cycles,
-rate_hz_mean, period_p99_ms, late_ticks, watchdog_trips: [{t_s, reason,
+rate_hz (the leg's control rate), rate_hz_mean, period_p99_ms, period_max_ms,
+watchdog_deadline_ms, late_ticks, watchdog_trips: [{t_s, reason,
 safe_within_ticks}], rendered_impedance_error_max}`` plus ``leg_cycles``
 (gait cycles walked: two per update, see :mod:`kneetune.hardware.control`),
 ``falls`` (restarts of the virtual walker after a fall, counted by the control
@@ -35,7 +36,7 @@ import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.hardware.dephy import DephyUnits
-from kneetune.hardware.direct import LegSettings
+from kneetune.hardware.direct import LegSettings, leg_rate_hz
 from kneetune.hardware.events import EventLog
 from kneetune.hardware.logs import CycleLogger
 from kneetune.hardware.plant import Fault, FaultSpec
@@ -104,10 +105,13 @@ def rendered_errors(records: list[RenderedRecord], units: DephyUnits) -> tuple[f
 
 def run_identity(cfg: ExperimentConfig, settings: LegSettings, opts: RunOptions) -> dict[str, Any]:
     """What defines a leg run (``leg_run.json``): a rerun with the same identity resumes its directory."""
+    from kneetune.experiment.tune import build_subject
+
     f = opts.fault
     return {"tuner": cfg.tuner, "subject": cfg.subject, "mass_kg": cfg.mass_kg, "height_m": cfg.height_m,
             "walker": cfg.walker(), "seed": cfg.seed, "trial": opts.trial,
             "max_cycles": cfg.protocol.max_cycles, "fsm": settings.fsm,
+            "rate_hz": leg_rate_hz(build_subject(cfg), settings),
             "paced": opts.paced, "fault": None if f is None else f"{f.fault.value}@{f.at_s:g}"}
 
 
@@ -212,8 +216,11 @@ def _run(cfg: ExperimentConfig, settings: LegSettings, opts: RunOptions, attempt
         "tuner": cfg.tuner,
         "success": bool(outcome.summary["success"]),
         "tuning_cycles": outcome.summary["tuning_cycles"],
+        "rate_hz": session.rate_hz,
         "rate_hz_mean": tm["rate_hz_mean"],
         "period_p99_ms": tm["period_p99_ms"],
+        "period_max_ms": tm["period_max_ms"],
+        "watchdog_deadline_ms": session.deadline_s * 1e3,
         "late_ticks": tm["late_ticks"],
         "watchdog_trips": trip_rows,
         "rendered_impedance_error_max": err_units,

@@ -25,6 +25,7 @@ leg (:mod:`kneetune.hardware.direct`).
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -37,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.hardware.control import FreeRunPacer, RealtimePacer, run_loop, wait_started
-from kneetune.hardware.direct import LegSettings, control_config, make_fsm
+from kneetune.hardware.direct import LegSettings, control_config, leg_rate_hz, make_fsm
 from kneetune.hardware.plant import REG_N, Fault, FaultSpec, VirtualPlant
 from kneetune.hardware.shm import (
     EVENT_PARENT_GONE,
@@ -139,7 +140,8 @@ def control_main(spec: ControlSpec) -> None:
                          rendezvous_s=0.0 if spec.paced else spec.rendezvous_s)
     registers = block(path, "registers", REG_N, create=False)
     plant = VirtualPlant(subject, make_physics("mujoco", subject), registers,
-                         torque_limit_nm=s.torque_limit_nm or 1.2 * cfg.limits.max_torque_nm, fault=spec.fault)
+                         torque_limit_nm=s.torque_limit_nm or 1.2 * cfg.limits.max_torque_nm, fault=spec.fault,
+                         rate_hz=cfg.rate_hz)
     act, enc, cell, other = virtual_devices(plant, other_foot=s.fsm == "two-foot")
     io = SdkLegIO(act, enc, cell, other_loadcell=other, units=plant.units, plant=plant)
     ring = Ring.shared(path, create=False)
@@ -152,7 +154,7 @@ def control_main(spec: ControlSpec) -> None:
     initial = Impedance.from_vector(np.asarray(spec.initial))
     from kneetune.hardware.control import ControlLoop
 
-    loop = ControlLoop(io, make_fsm(subject, s.fsm, initial), cfg, subject.impedance_range, initial, ring,
+    loop = ControlLoop(io, make_fsm(subject, s.fsm, initial, cfg.rate_hz), cfg, subject.impedance_range, initial, ring,
                        Mailbox.shared(path, create=False), status, fault_tick=lambda: plant.fault_first_tick)
     pacer: RealtimePacer | FreeRunPacer = RealtimePacer(cfg.rate_hz) if spec.paced else FreeRunPacer()
     status.a[S_RT] = request_realtime(spec.realtime_priority) if spec.paced else 0
@@ -259,6 +261,8 @@ class Session:
     paced: bool
     rate_hz: float
     started_wall: float = field(default_factory=time.monotonic)
+    deadline_s: float = 0.0
+    """The watchdog's deadline [s] (wall time without a tick after the warm-up)."""
 
     def stop(self, timeout_s: float = 5.0) -> int | None:
         """Ask the control process to stop, wait for it and the watchdog; its exit code."""
@@ -302,13 +306,14 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
     from kneetune.subjects import make_subject
 
     subj = make_subject(subject_name, mass_kg=mass_kg, height_m=height_m)
+    rate = leg_rate_hz(subj, settings)
     sv = settings.supervisor
     if watchdog_deadline_s is None:
-        watchdog_deadline_s = PACED_DEADLINE_PERIODS / subj.control_rate_hz if paced else UNPACED_DEADLINE_S
-    wspec = WatchdogSpec(str(path), subj.control_rate_hz, watchdog_deadline_s, int(control.pid or 0),
+        watchdog_deadline_s = PACED_DEADLINE_PERIODS / rate if paced else UNPACED_DEADLINE_S
+    wspec = WatchdogSpec(str(path), rate, watchdog_deadline_s, int(control.pid or 0),
                          sv.safe_stiffness_nm_per_rad, sv.safe_damping_nms_per_rad, settings.gear_ratio, True,
                          paced=paced, parent_pid=os.getpid(), events_dir=str(events_dir or ""),
-                         warmup_ticks=int(WARMUP_S * subj.control_rate_hz) if paced else 0,
+                         warmup_ticks=int(WARMUP_S * rate) if paced else 0,
                          realtime_priority=spec.realtime_priority + 10 if paced and spec.realtime_priority else 0)
     watchdog = ctx.Process(target=watchdog_main, args=(wspec,), name="kneetune-watchdog", daemon=True)
     watchdog.start()
@@ -316,7 +321,7 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
     deadline = time.monotonic() + 60.0
     while source.status.a[S_READY] == 0 and control.is_alive() and time.monotonic() < deadline:
         time.sleep(0.01)
-    return Session(path, control, watchdog, source, paced, subj.control_rate_hz)
+    return Session(path, control, watchdog, source, paced, rate, deadline_s=watchdog_deadline_s)
 
 
 # -- summary -------------------------------------------------------------------------
@@ -339,6 +344,17 @@ def timing(path: Path, rate_hz: float, ticks: int, wall_s: float, ticks_at_start
     late = int(hist[int(round(2.0 / rate_hz * 1e5)):].sum())
     return {"rate_hz_mean": (ticks - ticks_at_start) / wall_s, "period_p99_ms": p99, "period_max_ms": pmax,
             "late_ticks": late, "ticks": n}
+
+
+def periods_over(path: Path, limits_ms: list[float]) -> list[tuple[float, int]]:
+    """How many tick periods of the control process' histogram exceeded each limit [ms] (10 us bins:
+    a period is counted when its bin lies wholly above the limit)."""
+    hist = np.array(block(path, "periods", HIST_BINS, create=False))
+    out = []
+    for lim in limits_ms:
+        first = int(math.ceil(lim * 100.0 - 1e-9))
+        out.append((float(lim), int(hist[first:].sum()) if first < HIST_BINS else 0))
+    return out
 
 
 def trips(status: Status) -> list[dict[str, Any]]:

@@ -55,7 +55,8 @@ class LegLink:
         status = self.session.source.status
         ticks = int(status.a[0])
         tm = timing(self.session.path, self.session.rate_hz, ticks, time.monotonic() - self.wall0, self.ticks0)
-        return {"rate_hz": tm["rate_hz_mean"], "period_p99_ms": tm["period_p99_ms"],
+        return {"rate_hz": tm["rate_hz_mean"], "rate_target_hz": self.session.rate_hz,
+                "watchdog_deadline_ms": self.session.deadline_s * 1e3, "period_p99_ms": tm["period_p99_ms"],
                 "period_max_ms": tm["period_max_ms"], "late_ticks": tm["late_ticks"],
                 "watchdog_trips": trips(status), "ticks": ticks}
 
@@ -204,7 +205,7 @@ def virtual_leg_trial(req: SessionRequest) -> Trial:
                             height_m=cfg.height_m)
     walker = LegWalker(setup.subject, session.source, backend="osl-virtual")
     tuner, env = _build(req, Recorder(walker), problem, setup.initial, s_tuner, None)
-    lim = subject_limits(setup.subject)
+    lim = subject_limits(setup.subject, settings)
     r = setup.subject.impedance_range
     low, high = r.low().copy(), r.high().copy()
     high[:, 0] = np.minimum(high[:, 0], lim.max_stiffness_nm_per_rad)
