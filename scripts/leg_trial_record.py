@@ -31,6 +31,8 @@ def main() -> None:
     ap.add_argument("--max-cycles", type=int, default=200)
     ap.add_argument("--rate-hz", type=float, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rule-as-is", action="store_true", help="the prosthesis-only rule without the leg's "
+                    "stance-flexion guard (LegSettings.stance_flexion_first False)")
     ap.add_argument("--episodic", action="store_true", help="also run the episodic simulation's trial")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args()
@@ -38,7 +40,7 @@ def main() -> None:
     idx = list(range(int(lo), int(hi or lo) + 1))
     cfg = ExperimentConfig(tuner=a.tuner, subject=a.subject, seed=a.seed, trials=max(idx) + 1)
     cfg = dataclasses.replace(cfg, protocol=dataclasses.replace(cfg.protocol, max_cycles=a.max_cycles))
-    settings = LegSettings(rate_hz=a.rate_hz)
+    settings = LegSettings(rate_hz=a.rate_hz, stance_flexion_first=not a.rule_as_is)
     if a.episodic:
         from kneetune.experiment.tune import build_problem, build_subject, draw_initial_table, run_one
         from kneetune.sim.registry import make_simulator

@@ -24,6 +24,7 @@ from kneetune.hardware.io import PlantIO
 from kneetune.hardware.limits import CommandLimits
 from kneetune.hardware.plant import FaultSpec, VirtualPlant, new_registers
 from kneetune.hardware.shm import S_STOP_REQUEST, Mailbox, Ring, Status
+from kneetune.hardware.stance import FlexionFirst
 from kneetune.hardware.supervisor import SupervisorConfig
 from kneetune.hardware.walker import CycleSink, LegWalker
 from kneetune.impedance import Impedance
@@ -50,6 +51,10 @@ class LegSettings:
     rate_hz: float | None = None
     """The leg's control rate [Hz] (loop, limiter, supervisor, watchdog); None: :func:`leg_rate_hz`'s
     default.  The virtual plant takes ``subject rate / rate_hz`` physics ticks per control tick."""
+    stance_flexion_first: bool = True
+    """Prosthesis-only FSM: STF -> STE only after the knee has flexed in STF (its rate above the rate
+    threshold): "flexion stopped" then means the stance flexion peak, not a knee still extending at
+    heel strike (:mod:`kneetune.hardware.stance`; False: the rule as it is)."""
 
     def __post_init__(self) -> None:
         if self.fsm not in FSM_RULES:
@@ -112,19 +117,26 @@ def subject_limits(subject: Subject, settings: LegSettings | None = None, **over
     )
 
 
-def make_rule(subject: Subject, fsm: str) -> TransitionRule | None:
+def make_rule(subject: Subject, fsm: str, *, stance_flexion_first: bool = False) -> TransitionRule | None:
+    """The transition rule (None: the FSM's two-foot rule); ``stance_flexion_first``: the prosthesis-only
+    rule's STF ends only after the knee flexed (:mod:`kneetune.hardware.stance`)."""
     if fsm == "two-foot":
         return None
     if fsm == "prosthesis":
-        return ProsthesisOnlyRule(ProsthesisThresholds.for_body(subject.body_mass_kg, subject.fsm))
+        th = ProsthesisThresholds.for_body(subject.body_mass_kg, subject.fsm)
+        rule = ProsthesisOnlyRule(th)
+        return FlexionFirst(rule, th.rate_threshold_rad_per_s) if stance_flexion_first else rule
     raise ValueError(f"fsm {fsm!r} is not one of {', '.join(FSM_RULES)}")
 
 
-def make_fsm(subject: Subject, fsm: str, initial: Impedance, rate_hz: float | None = None) -> FsmImpedanceController:
-    """The prosthesis' FSM at the leg's control rate (``rate_hz``; None: the subject's)."""
-    return FsmImpedanceController(initial, subject.fsm, initial_phase=Phase.STF,
-                                  rate_hz=subject.control_rate_hz if rate_hz is None else rate_hz,
-                                  rule=make_rule(subject, fsm))
+def make_fsm(subject: Subject, fsm: str | LegSettings, initial: Impedance,
+             rate_hz: float | None = None) -> FsmImpedanceController:
+    """The prosthesis' FSM at the leg's control rate (``rate_hz``; None: the subject's); ``fsm`` a rule's
+    name or the leg's settings (its rule and the rule's guards)."""
+    rate = subject.control_rate_hz if rate_hz is None else rate_hz
+    s = fsm if isinstance(fsm, LegSettings) else LegSettings(fsm=fsm)
+    return FsmImpedanceController(initial, subject.fsm, initial_phase=Phase.STF, rate_hz=rate,
+                                  rule=make_rule(subject, s.fsm, stance_flexion_first=s.stance_flexion_first))
 
 
 def control_config(subject: Subject, settings: LegSettings, **kw: float | int) -> ControlConfig:
@@ -158,7 +170,7 @@ class DirectLeg:
         self.mailbox = Mailbox.local()
         self.status = Status.local()
         io = PlantIO(self.plant, other_foot=s.fsm == "two-foot")
-        self.loop = ControlLoop(io, make_fsm(subject, s.fsm, initial, cfg.rate_hz), cfg,
+        self.loop = ControlLoop(io, make_fsm(subject, s, initial, cfg.rate_hz), cfg,
                                 subject.impedance_range, initial, self.ring, self.mailbox, self.status,
                                 fault_tick=lambda: self.plant.fault_first_tick, wall=_ZeroClock())
         self.loop.start()

@@ -154,8 +154,9 @@ def control_main(spec: ControlSpec) -> None:
     initial = Impedance.from_vector(np.asarray(spec.initial))
     from kneetune.hardware.control import ControlLoop
 
-    loop = ControlLoop(io, make_fsm(subject, s.fsm, initial, cfg.rate_hz), cfg, subject.impedance_range, initial, ring,
-                       Mailbox.shared(path, create=False), status, fault_tick=lambda: plant.fault_first_tick)
+    loop = ControlLoop(io, make_fsm(subject, s, initial, cfg.rate_hz), cfg,
+                       subject.impedance_range, initial, ring, Mailbox.shared(path, create=False), status,
+                       fault_tick=lambda: plant.fault_first_tick)
     pacer: RealtimePacer | FreeRunPacer = RealtimePacer(cfg.rate_hz) if spec.paced else FreeRunPacer()
     status.a[S_RT] = request_realtime(spec.realtime_priority) if spec.paced else 0
 
