@@ -70,7 +70,9 @@ def test_the_virtual_leg_sections_are_per_subject_at_the_subjects_rate() -> None
            "late_ticks": 2, "compute_us_mean": 300.0, "compute_us_p99": 600.0, "rate_target_hz": 900.0,
            "load_1min": 1.5}
     text = leg_section([row], [], [], "kneetune bench leg --subject adult-foot", "adult-foot")
-    assert "900 Hz +-1 %, p99 <= 4 ms: met" in text and ": adult-foot" in text.splitlines()[0]
+    assert "900 Hz +-1 %, p99 <= 4 ms, no trip: met" in text and ": adult-foot" in text.splitlines()[0]
     assert "load average (1 min)" in text and "`leg-faults-adult-foot`" in text
     slow = dict(row, rate_hz_mean=880.0)
     assert "MISSED" in leg_section([slow], [], [], "c", "adult-foot")
+    tripped = dict(row, watchdog_trips=[{"t_s": 2.2, "source": "watchdog"}], ran_s=2.2)
+    assert "MISSED" in leg_section([tripped], [], [], "c", "adult-foot")  # a row the watchdog ended early

@@ -119,7 +119,7 @@ def test_the_run_directory_records_the_leg_rate(adult):
 
 
 @pytest.mark.parametrize("args", [["leg", "run", "--virtual", "--subject", "adult", "--rate-hz", "400"],
-                                  ["leg", "check", "--virtual", "--subject", "adult", "--rate-hz", "2000"],
+                                  ["leg", "check", "--virtual", "--subject", "adult-compass", "--rate-hz", "900"],
                                   ["bench", "leg", "--subject", "adult", "--rate-hz", "400", "--out", "OUT"]])
 def test_the_cli_refuses_a_bad_rate_in_one_line_before_anything_starts(args, tmp_path):
     out = tmp_path / "BENCHMARKS.md"

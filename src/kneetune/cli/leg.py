@@ -42,10 +42,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 #: why the leg commands default to the point-footed adult (docs/hardware.md, "The footed adult")
 LEG_DEFAULT_HELP = (" Default: adult-compass, the walker the leg's first sections were measured on.")
+#: ``--rate-hz``: the range is hardware.direct.LEG_RATE_RANGE_HZ's (the divisibility is checked there)
 RateHz = Annotated[float | None, typer.Option(
-    "--rate-hz", help="the leg's control rate [Hz], 100-1000, a whole fraction of the walker's own rate (the "
-                      "virtual walker takes that many of its ticks per control tick). Default: 300 Hz "
-                      "(the footed adult's 900-Hz walker: 3 physics ticks per control tick)", show_default=False)]
+    "--rate-hz", min=100.0, max=1000.0,
+    help="the leg's control rate [Hz], 100-1000, a whole fraction of the walker's own rate (the "
+         "virtual walker takes that many of its ticks per control tick). Default: 300 Hz "
+         "(the footed adult's 900-Hz walker: 3 physics ticks per control tick)", show_default=False)]
 
 
 def _leg_settings(subject: str, mass_kg: float | None, height_m: float | None, rate_hz: float | None,
