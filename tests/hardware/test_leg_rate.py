@@ -107,6 +107,22 @@ def test_the_footed_adult_walks_the_default_300_hz_leg_as_the_900_hz_leg_within_
     assert durs.max() < 0.01, durs
 
 
+@pytest.mark.parametrize("floor", [-1.0, 50.5, float("nan"), True])
+def test_a_watchdog_floor_outside_its_range_is_refused_naming_it(floor):
+    with pytest.raises(ValueError, match=r"leg watchdog_floor_ms = .* is outside \[0, 50\] ms"):
+        LegSettings(watchdog_floor_ms=floor)
+
+
+def test_the_watchdog_deadline_is_two_and_a_half_periods_at_least_the_floor():
+    from kneetune.hardware.direct import WATCHDOG_FLOOR_MS, watchdog_deadline_s
+
+    assert WATCHDOG_FLOOR_MS == 0.0  # by default a control stall is safe within 3 ticks
+    assert watchdog_deadline_s(300.0, LegSettings()) == 2.5 / 300.0
+    assert watchdog_deadline_s(300.0, LegSettings(watchdog_floor_ms=25.0)) == 0.025
+    assert watchdog_deadline_s(100.0, LegSettings(watchdog_floor_ms=25.0)) == 2.5 / 100.0  # the periods' own
+    assert watchdog_deadline_s(900.0, LegSettings(watchdog_floor_ms=5.0)) == 0.005
+
+
 def test_the_run_directory_records_the_leg_rate(adult):
     from kneetune.experiment.config import ExperimentConfig
     from kneetune.hardware.run import RunOptions, run_identity
@@ -114,6 +130,7 @@ def test_the_run_directory_records_the_leg_rate(adult):
     cfg = ExperimentConfig(tuner="fpi", subject="adult")
     assert run_identity(cfg, LegSettings(), RunOptions())["rate_hz"] == 300.0
     assert run_identity(cfg, LegSettings(rate_hz=900.0), RunOptions())["rate_hz"] == 900.0
+    assert run_identity(cfg, LegSettings(watchdog_floor_ms=25.0), RunOptions())["watchdog_floor_ms"] == 25.0
     compass = dataclasses.replace(cfg, subject="adult-compass")
     assert run_identity(compass, LegSettings(), RunOptions())["rate_hz"] == 300.0
 

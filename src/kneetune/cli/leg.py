@@ -50,13 +50,22 @@ RateHz = Annotated[float | None, typer.Option(
          "(the footed adult's 900-Hz walker: 3 physics ticks per control tick)", show_default=False)]
 
 
+WatchdogFloorMs = Annotated[float | None, typer.Option(
+    "--watchdog-floor-ms", min=0.0, max=50.0,
+    help="the paced watchdog's least deadline [ms], 0-50 (its deadline is 2.5 control periods, at least this). "
+         "Default: 0 (2.5 periods: a stall safe within 3 ticks); a host that pauses the control process "
+         "for longer needs more (25 ms outlasted this project's shared host)", show_default=False)]
+
+
 def _leg_settings(subject: str, mass_kg: float | None, height_m: float | None, rate_hz: float | None,
-                  fsm: str = "prosthesis") -> LegSettings:
+                  fsm: str = "prosthesis", watchdog_floor_ms: float | None = None) -> LegSettings:
     """The leg's settings, with the rate checked against the walker (ValueError: one line)."""
     from kneetune.hardware.direct import LegSettings, leg_rate_hz
     from kneetune.subjects import make_subject
 
     settings = LegSettings(fsm=fsm, rate_hz=rate_hz)
+    if watchdog_floor_ms is not None:
+        settings = dataclasses.replace(settings, watchdog_floor_ms=watchdog_floor_ms)
     leg_rate_hz(make_subject(subject, mass_kg=mass_kg, height_m=height_m), settings)
     return settings
 
@@ -89,6 +98,7 @@ def leg_run(
     fast: Annotated[bool, typer.Option("--fast", help="unpaced: as fast as the machine allows (no timing figures)")]
     = False,
     rate_hz: RateHz = None,
+    watchdog_floor_ms: WatchdogFloorMs = None,
     out: Annotated[Path | None, typer.Option(help="directory for the per-cycle Parquet logs")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print exactly one JSON object")] = False,
 ) -> None:
@@ -105,7 +115,7 @@ def leg_run(
         fail("--rate-hz is for the virtual leg: a real leg's rate is leg.toml's rate_hz")
     with user_errors():
         fault = FaultSpec.parse(inject) if inject else None
-        settings = _leg_settings(subject, mass_kg, height_m, rate_hz, fsm=fsm)
+        settings = _leg_settings(subject, mass_kg, height_m, rate_hz, fsm=fsm, watchdog_floor_ms=watchdog_floor_ms)
     output_dir(out, "--out")
     if config is not None:  # the leg.toml (limits within the actuator's ceilings) before anything else
         with user_errors():
@@ -221,6 +231,7 @@ def bench_leg(
     faults_only: Annotated[bool, typer.Option("--faults-only", help="only the fault reactions in control ticks "
                                                                     "(section 'leg-faults')")] = False,
     rate_hz: RateHz = None,
+    watchdog_floor_ms: WatchdogFloorMs = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Loop rate and p99 with a tuner process, fault reactions, tuners on the virtual leg vs direct (BENCHMARKS.md
@@ -234,8 +245,9 @@ def bench_leg(
         fail(f"--tuners {tuners!r}: {bad[0]!r} is not one of {', '.join(leg_tuners())}")
     output_file(out, "--out", readable=True)
     with user_errors():
-        settings = _leg_settings(subject, None, None, rate_hz)
-    rate_opt = f" --rate-hz {rate_hz:g}" if rate_hz is not None else ""
+        settings = _leg_settings(subject, None, None, rate_hz, watchdog_floor_ms=watchdog_floor_ms)
+    rate_opt = (f" --rate-hz {rate_hz:g}" if rate_hz is not None else "") + (
+        f" --watchdog-floor-ms {watchdog_floor_ms:g}" if watchdog_floor_ms is not None else "")
     _sdk()
     if faults_only:
         from kneetune.hardware.fault_bench import run_fault_benchmark

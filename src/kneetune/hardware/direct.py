@@ -32,6 +32,12 @@ from kneetune.phases import Phase
 from kneetune.subjects.model import Subject
 
 FSM_RULES = ("two-foot", "prosthesis")
+#: the paced watchdog's least deadline [ms] (:attr:`LegSettings.watchdog_floor_ms`); 0 by default, so that
+#: a control stall is safe within 3 ticks (2.5 periods: 8.3 ms at 300 Hz).  On this project's shared host
+#: (not real-time, SCHED_FIFO granted) the control process was once paused for 18.1 ms at load 5.8 (CPU
+#: steal), which that deadline takes for a stall; a floor of 25 ms outlasts it at the price of a slower
+#: reaction (docs/hardware.md "The footed adult's control rate")
+WATCHDOG_FLOOR_MS = 0.0
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,11 @@ class LegSettings:
     rate_hz: float | None = None
     """The leg's control rate [Hz] (loop, limiter, supervisor, watchdog); None: :func:`leg_rate_hz`'s
     default.  The virtual plant takes ``subject rate / rate_hz`` physics ticks per control tick."""
+    watchdog_floor_ms: float = WATCHDOG_FLOOR_MS
+    """The paced watchdog's deadline is 2.5 control periods but never less than this [ms]
+    (:func:`watchdog_deadline_s`); 0 (the default): 2.5 periods alone, a control stall safe within 3
+    ticks.  A host that pauses the control process longer than 1.5 periods needs a floor above its
+    pauses (docs/hardware.md, "The footed adult's control rate")."""
     stance_flexion_first: bool = True
     """Prosthesis-only FSM: STF -> STE only after the knee has flexed in STF (its rate above the rate
     threshold): "flexion stopped" then means the stance flexion peak, not a knee still extending at
@@ -64,6 +75,17 @@ class LegSettings:
                               or not LEG_RATE_RANGE_HZ[0] <= r <= LEG_RATE_RANGE_HZ[1]):
             raise ValueError(f"leg rate_hz = {r!r} is outside [{LEG_RATE_RANGE_HZ[0]:g}, "
                              f"{LEG_RATE_RANGE_HZ[1]:g}] Hz")
+        f = self.watchdog_floor_ms
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and 0 <= f <= 50):
+            raise ValueError(f"leg watchdog_floor_ms = {f!r} is outside [0, 50] ms")
+
+
+def watchdog_deadline_s(rate_hz: float, settings: LegSettings | None = None) -> float:
+    """The paced watchdog's deadline: 2.5 control periods, at least the settings' floor."""
+    from kneetune.hardware.watchdog import PACED_DEADLINE_PERIODS
+
+    floor = (settings.watchdog_floor_ms if settings is not None else WATCHDOG_FLOOR_MS) * 1e-3
+    return max(PACED_DEADLINE_PERIODS / rate_hz, floor)
 
 
 #: the control rates a leg may run at [Hz]: a powered prosthesis' controller runs at 0.1-1 kHz (the

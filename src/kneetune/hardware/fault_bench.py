@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.hardware.direct import DirectLeg, LegSettings, leg_rate_hz
+from kneetune.hardware.direct import DirectLeg, LegSettings, leg_rate_hz, watchdog_deadline_s
 from kneetune.hardware.plant import Fault, FaultSpec
 from kneetune.hardware.supervisor import SupervisorConfig, Trip
 
@@ -126,8 +126,10 @@ def run_faults(subject: str = "adult-compass", *, at_s: float = 3.0, seed: int =
     sweep = frozen_sweep(subject, step=sweep_step, settings=settings)
     from kneetune.subjects import make_subject
 
+    rate = leg_rate_hz(make_subject(subject), settings)
     return {"subject": subject, "at_s": at_s, "faults": rows, "control_stall": stall, "frozen_sweep": sweep,
-            "load": (load0, os.getloadavg()[0]), "rate_hz": leg_rate_hz(make_subject(subject), settings)}
+            "load": (load0, os.getloadavg()[0]), "rate_hz": rate,
+            "watchdog_deadline_ms": 1e3 * watchdog_deadline_s(rate, settings)}
 
 
 def _span(values: list[int]) -> str:
@@ -167,7 +169,8 @@ def faults_section(res: dict[str, Any], command: str) -> str:
     if st:
         lines.append(f"| control-stall (paced, {len(res['control_stall'])} runs, SCHED_FIFO "
                      f"{st[0]['realtime_priority']}) | {_span(ticks)} | {st[0]['exit_code']} | watchdog: "
-                     f"no tick for 2.5 periods ({2.5e3 / rate:.1f} ms); {min(walls):.1f}-{max(walls):.1f} ms from the "
+                     f"no tick for {res.get('watchdog_deadline_ms', 2.5e3 / rate):.1f} ms (2.5 periods, at least "
+                     f"the floor); {min(walls):.1f}-{max(walls):.1f} ms from the "
                      "last tick to the safe state |")
     sw = res["frozen_sweep"]
     lines += ["", f"Frozen encoder over {sw['injections']} injection times, one every {sw['step_ticks']} ticks across "

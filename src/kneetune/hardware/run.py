@@ -112,6 +112,7 @@ def run_identity(cfg: ExperimentConfig, settings: LegSettings, opts: RunOptions)
             "walker": cfg.walker(), "seed": cfg.seed, "trial": opts.trial,
             "max_cycles": cfg.protocol.max_cycles, "fsm": settings.fsm,
             "rate_hz": leg_rate_hz(build_subject(cfg), settings),
+            "watchdog_floor_ms": settings.watchdog_floor_ms,
             "paced": opts.paced, "fault": None if f is None else f"{f.fault.value}@{f.at_s:g}"}
 
 

@@ -39,6 +39,7 @@ import numpy as np
 
 from kneetune.hardware.control import FreeRunPacer, RealtimePacer, run_loop, wait_started
 from kneetune.hardware.direct import LegSettings, control_config, leg_rate_hz, make_fsm
+from kneetune.hardware.direct import watchdog_deadline_s as leg_watchdog_deadline_s
 from kneetune.hardware.plant import REG_N, Fault, FaultSpec, VirtualPlant
 from kneetune.hardware.shm import (
     EVENT_PARENT_GONE,
@@ -72,7 +73,6 @@ from kneetune.hardware.shm import (
 )
 from kneetune.hardware.supervisor import Trip
 from kneetune.hardware.watchdog import (
-    PACED_DEADLINE_PERIODS,
     UNPACED_DEADLINE_S,
     WARMUP_S,
     WatchdogSpec,
@@ -291,8 +291,9 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
 
     Both die with this process (:mod:`kneetune.lifeline`).  The watchdog's deadline
     defaults to :data:`~kneetune.hardware.watchdog.PACED_DEADLINE_PERIODS` control periods
-    paced and :data:`~kneetune.hardware.watchdog.UNPACED_DEADLINE_S` unpaced.  ``events_dir``: where
-    the watchdog writes the events left when this process dies (its ``events.jsonl``)."""
+    (at least ``settings.watchdog_floor_ms``) paced and
+    :data:`~kneetune.hardware.watchdog.UNPACED_DEADLINE_S` unpaced.  ``events_dir``: where the
+    watchdog writes the events left when this process dies (its ``events.jsonl``)."""
     path = session_dir()
     Ring.shared(path, create=True)
     Mailbox.shared(path, create=True)
@@ -310,7 +311,7 @@ def start_virtual(subject_name: str, initial: Impedance, settings: LegSettings, 
     rate = leg_rate_hz(subj, settings)
     sv = settings.supervisor
     if watchdog_deadline_s is None:
-        watchdog_deadline_s = PACED_DEADLINE_PERIODS / rate if paced else UNPACED_DEADLINE_S
+        watchdog_deadline_s = leg_watchdog_deadline_s(rate, settings) if paced else UNPACED_DEADLINE_S
     wspec = WatchdogSpec(str(path), rate, watchdog_deadline_s, int(control.pid or 0),
                          sv.safe_stiffness_nm_per_rad, sv.safe_damping_nms_per_rad, settings.gear_ratio, True,
                          paced=paced, parent_pid=os.getpid(), events_dir=str(events_dir or ""),
