@@ -45,14 +45,14 @@ LEG_DEFAULT_HELP = (" Default: adult-compass, the walker the leg's first section
 #: ``--rate-hz``: the range is hardware.direct.LEG_RATE_RANGE_HZ's (the divisibility is checked there)
 RateHz = Annotated[float | None, typer.Option(
     "--rate-hz", min=100.0, max=1000.0,
-    help="the leg's control rate [Hz], 100-1000, a whole fraction of the walker's own rate (the "
+    help="the leg's control rate in Hz, 100-1000, a whole fraction of the walker's own rate (the "
          "virtual walker takes that many of its ticks per control tick). Default: 300 Hz "
          "(the footed adult's 900-Hz walker: 3 physics ticks per control tick)", show_default=False)]
 
 
 WatchdogFloorMs = Annotated[float | None, typer.Option(
     "--watchdog-floor-ms", min=0.0, max=50.0,
-    help="the paced watchdog's least deadline [ms], 0-50 (its deadline is 2.5 control periods, at least this). "
+    help="the paced watchdog's least deadline in ms, 0-50 (its deadline is 2.5 control periods, at least this). "
          "Default: 0 (2.5 periods: a stall safe within 3 ticks); a host that pauses the control process "
          "for longer needs more (25 ms outlasted this project's shared host)", show_default=False)]
 
