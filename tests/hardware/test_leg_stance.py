@@ -40,20 +40,30 @@ def test_the_leg_uses_the_guard_by_default_and_the_rule_as_is_when_asked():
     assert make_rule(s, "two-foot", stance_flexion_first=True) is None  # the papers' rule sees the other foot
 
 
+#: the initial impedance of Newton's trial 1 (seed 0, footed adult, the admissible box of before its STF
+#: interval was widened), per phase STF, STE, SWF, SWE: K [N m/rad], B [N m s/rad], theta_e [rad]
+KNOWN_CASE = (
+    (71.2605, 25.0392, 0.283576),
+    (158.722, 49.1724, 0.199214),
+    (15.6250, 1.33717, 0.850610),
+    (42.3815, 6.08781, 0.146241),
+)
+
+
 @pytest.mark.parametrize("guard", [True, False])
 def test_a_knee_landing_flexed_and_extending_keeps_its_stance_phases_with_the_guard(guard):
-    """Known case (Newton trial 1 of seed 0 on the footed adult, its initial impedance): SWE leaves the knee
+    """Known case (:data:`KNOWN_CASE`, Newton trial 1's initial impedance on the leg): SWE leaves the knee
     at 6-9 deg, extending, at heel strike.  The rule as it is leaves STF and STE within a few ticks and walks
     the stance at SWF's impedance (measured: STF 0-12 ms, STE 1-52 ms, SWF 760-838 ms); with the guard the
     phases keep the target's order of magnitude (measured: 158, 424, 233 ms)."""
-    from kneetune.experiment.config import ExperimentConfig
-    from kneetune.hardware.trial import prepare_trial
+    from kneetune.impedance import Impedance
 
     settings = LegSettings(stance_flexion_first=guard)
-    setup = prepare_trial(ExperimentConfig(tuner="newton", subject="adult", seed=0, trials=2), 1, settings)
-    w = direct_walker(setup.subject, setup.initial, settings)
-    durs = np.array([w.walk(setup.initial).cycles[0].prosthetic.durations_s() for _ in range(4)])[1:]
+    subject = make_subject("adult")
+    initial = Impedance.from_array(KNOWN_CASE)
+    w = direct_walker(subject, initial, settings)
+    durs = np.array([w.walk(initial).cycles[0].prosthetic.durations_s() for _ in range(8)])[1:]
     if guard:
         assert durs[:, 0].min() > 0.1 and durs[:, 1].min() > 0.3 and durs[:, 2].max() < 0.3, durs
-    else:
-        assert durs[:, 0].min() < 0.05 and durs[:, 2].max() > 0.6, durs  # the defect the guard removes
+    else:  # the defect the guard removes, in some of the cycles (measured: 1-2 of 7)
+        assert ((durs[:, 0] < 0.05) & (durs[:, 2] > 0.6)).any(), durs
