@@ -274,3 +274,92 @@ def test_the_step_test_uses_the_problems_safety_box() -> None:
     assert runs["session"][0] < runs["papers"][0]
     with pytest.raises(ValueError, match="safety_box must be 4 x 2 positive"):
         NewtonTuner(NewtonConfig(), TOL, safety_box=np.zeros((4, 2)))
+
+
+def _falling_plant(tuner: NewtonTuner, jac: np.ndarray, x0: np.ndarray, updates: int, fall_at: float,
+                   direction: np.ndarray, seed: int) -> tuple[int, list[float]]:
+    """Closed loop on x = x0 + J s where the walker falls once ``s . direction > fall_at``: a fall
+    is not measured (no observe), and the session resets all four phases to the initial impedance,
+    as the clinic session does.  Returns the falls and the offsets reached along ``direction``."""
+    rng = np.random.default_rng(seed)
+    s = np.zeros(12)
+    falls, reach = 0, []
+
+    def measure() -> np.ndarray:
+        return (x0.reshape(8) + jac @ s).reshape(4, 2)
+
+    obs = measure()
+    for _ in range(updates):
+        u = np.clip(tuner.act(obs, rng), -1, 1).reshape(12)
+        s = s + u
+        reach.append(float(s @ direction))
+        if s @ direction > fall_at:
+            falls += 1
+            s = np.zeros(12)
+            tuner.notify_reset(np.ones(4, dtype=bool))
+            obs = measure()
+            continue
+        nxt = measure()
+        tuner.observe(obs, u.reshape(4, 3), np.zeros(4), nxt)
+        obs = nxt
+    return falls, reach
+
+
+def _fall_case() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A known linear response whose target lies 6 steps along STF stiffness, beyond a fall at 3."""
+    jac = np.zeros((8, 12))
+    for i in range(8):
+        jac[i, i] = 0.3 * TOL.reshape(8)[i]  # each of the first 8 parameters moves one state
+    direction = np.zeros(12)
+    direction[0] = 1.0
+    x0 = np.zeros(8)
+    x0[0] = -6 * 0.3 * TOL[0, 0]  # 6 steps of parameter 0 to the target
+    return jac, x0.reshape(4, 2), direction
+
+
+def _known_model_tuner(jac: np.ndarray, **kw: object) -> NewtonTuner:
+    params = group_params("causal")
+    theta = [jac[2 * m:2 * m + 2, idx] / TOL.reshape(8, 1)[2 * m:2 * m + 2] for m, idx in enumerate(params)]
+    prior = ModelPrior(Structure.CAUSAL, theta, [1e-6 * np.eye(len(i)) for i in params], np.full(8, 1e-4))
+    cfg = NewtonConfig(hold=False, prior_dither=0.0, **kw)  # type: ignore[arg-type]
+    return NewtonTuner(cfg, TOL, prior, safety_box=np.full((4, 2), 100.0))
+
+
+def test_without_fall_memory_the_tuner_walks_the_same_path_into_the_same_fall() -> None:
+    jac, x0, d = _fall_case()
+    falls, _ = _falling_plant(_known_model_tuner(jac), jac, x0, 40, 3.0, d, 0)
+    assert falls >= 4
+
+
+def test_fall_memory_keeps_the_tuner_short_of_where_it_fell() -> None:
+    jac, x0, d = _fall_case()
+    tuner = _known_model_tuner(jac, fall_memory=0.8)
+    falls, reach = _falling_plant(tuner, jac, x0, 40, 3.0, d, 0)
+    assert falls == 1 and tuner.stats()["falls_remembered"] == 1
+    after = reach[reach.index(max(reach)) + 1:]
+    assert max(after) <= 0.8 * max(reach) + 1e-9  # never again past 0.8 of the fall's distance
+    assert max(after) > 0.5 * max(reach)  # ... but still as far towards the target as that allows
+
+
+def test_a_safety_reset_of_some_phases_is_not_remembered_as_a_fall() -> None:
+    jac, x0, _ = _fall_case()
+    tuner = _known_model_tuner(jac, fall_memory=0.8)
+    rng = np.random.default_rng(0)
+    u = tuner.act(x0, rng)
+    tuner.observe(x0, u, np.zeros(4), x0)
+    tuner.notify_reset(np.array([True, False, False, False]))
+    assert tuner.stats()["falls_remembered"] == 0
+
+
+def test_a_full_boundary_step_reaches_the_action_bound_far_from_the_target() -> None:
+    jac, x0, _ = _fall_case()
+    damped = _known_model_tuner(jac, gain=0.7).act(x0, np.random.default_rng(0))
+    whole = _known_model_tuner(jac, gain=0.7, full_boundary_step=True).act(x0, np.random.default_rng(0))
+    assert damped[0, 0] == pytest.approx(0.7, abs=1e-3)  # the gain shortens even a clipped step
+    assert whole[0, 0] == pytest.approx(1.0, abs=1e-3)
+    # near the target the Newton step is interior and the gain damps it as before
+    near = x0.copy()
+    near[0, 0] = -0.5 * 0.3 * TOL[0, 0]
+    a = _known_model_tuner(jac, gain=0.7, full_boundary_step=True).act(near, np.random.default_rng(0))
+    b = _known_model_tuner(jac, gain=0.7).act(near, np.random.default_rng(0))
+    assert 0.0 < a[0, 0] < 0.7 and a[0, 0] == pytest.approx(b[0, 0], rel=1e-6)

@@ -76,6 +76,24 @@ def test_the_command_line_names_the_protocol_the_stride_model_and_the_base() -> 
     assert "--update cycle" in other and "--stride-model white" in other and "--base adult" in other
 
 
+def test_the_newton_rows_take_the_benchmarks_newton_options() -> None:
+    from kneetune.bench.clinic import command_line
+    from kneetune.experiment.clinic_bench import NewtonOptions, row_settings
+
+    cfg = ClinicBenchConfig(rows=("newton",), newton_fall_memory=0.6, newton_full_step=False)
+    opts = NewtonOptions.of(cfg)
+    for row, prior in (("newton", None), ("newton+prior", "p.json")):
+        _, settings = row_settings(row, prior, opts)
+        assert settings.fall_memory == 0.6 and settings.full_boundary_step is False
+        assert settings.prior_file == prior
+    line = command_line(cfg, 2)
+    assert "--newton-fall-memory 0.6" in line
+    default = ClinicBenchConfig()
+    assert "--newton-fall-memory" not in command_line(default, 2) and "newton-full-step" not in command_line(default, 2)
+    with pytest.raises(ValueError, match="--newton-fall-memory"):
+        ClinicBenchConfig(newton_fall_memory=1.5)
+
+
 def test_every_registered_tuner_is_a_row_and_the_oracle_is_not() -> None:
     rows = all_rows()
     for name in registry.names():
@@ -156,6 +174,7 @@ def test_another_benchmark_in_the_same_directory_is_refused(tmp_path: Path) -> N
     (["--conditions", "lab"], "--conditions"),
     (["--base", "pogo"], "--base"),
     (["--stride-model", "pink"], "--stride-model"),
+    (["--newton-fall-memory", "0.01"], "--newton-fall-memory"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, args: list[str], needle: str) -> None:
     before = snapshot(tmp_path)

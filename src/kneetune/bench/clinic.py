@@ -40,6 +40,11 @@ def command_line(cfg: ClinicBenchConfig, workers: int) -> str:
         parts.append(f"--base {cfg.base}")
     if cfg.newton_average != 1:
         parts.append(f"--newton-average {cfg.newton_average}")
+    default = type(cfg)()
+    if cfg.newton_fall_memory != default.newton_fall_memory:
+        parts.append(f"--newton-fall-memory {cfg.newton_fall_memory:g}")
+    if cfg.newton_full_step != default.newton_full_step:
+        parts.append("--newton-full-step" if cfg.newton_full_step else "--no-newton-full-step")
     if "newton+prior" in cfg.resolved_rows():
         parts.append(f"--prior-population {cfg.prior_population}")
     return " ".join(parts)

@@ -62,6 +62,12 @@ def bench_clinic_cmd(
     = "adult-compass",
     newton_average: Annotated[int, typer.Option(min=1, max=20, help="The newton rows hold each impedance this "
                                                 "many updates and learn from their mean.")] = 1,
+    newton_fall_memory: Annotated[float, typer.Option(min=0.0, max=1.0, help="The newton rows keep short of "
+                                                      "where they fell, at this fraction of the fall's "
+                                                      "distance (0: off).")] = 0.0,
+    newton_full_step: Annotated[bool, typer.Option(help="The newton rows take a step clipped by the action "
+                                                   "bound whole (the gain damps interior steps only).")]
+    = False,
     prior_population: Annotated[int, typer.Option(min=1, max=10_000, help="Training-split people "
                                                   "newton+prior's prior is learnt from.")] = 20,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
@@ -84,7 +90,8 @@ def bench_clinic_cmd(
                                  max_cycles=max_cycles, update_protocol=update, stride_model=stride_model)
         cfg = ClinicBenchConfig(population=population, split=split, seed=seed, start=start, target=target,
                                 rows=parse_rows(tuners), conditions=conditions, walking=walk, backend=backend,
-                                prior_population=prior_population, base=base, newton_average=newton_average)
+                                prior_population=prior_population, base=base, newton_average=newton_average,
+                                newton_fall_memory=newton_fall_memory, newton_full_step=newton_full_step)
         if conditions == "papers":
             from kneetune.experiment.clinic_bench import papers_conditions
 

@@ -110,6 +110,11 @@ class ClinicBenchConfig:
     """The population's base walker (:data:`kneetune.subjects.population.BASE_PRESETS`)."""
     newton_average: int = 1
     """The newton and newton+prior rows' ``average_cycles`` (:class:`~kneetune.tuners.newton.NewtonConfig`)."""
+    newton_fall_memory: float = 0.0
+    """The newton rows' ``fall_memory`` (0: off; docs/clinic-benchmark.md has the measurement behind
+    the default)."""
+    newton_full_step: bool = False
+    """The newton rows' ``full_boundary_step``."""
 
     def __post_init__(self) -> None:
         n = self.population
@@ -126,6 +131,11 @@ class ClinicBenchConfig:
         n_avg = self.newton_average
         if isinstance(n_avg, bool) or not isinstance(n_avg, int) or not 1 <= n_avg <= 20:
             raise ValueError(f"--newton-average {n_avg!r} must be an integer in [1, 20]")
+        fm = self.newton_fall_memory
+        if isinstance(fm, bool) or not isinstance(fm, (int, float)) or not (fm == 0 or 0.05 <= fm <= 1.0):
+            raise ValueError(f"--newton-fall-memory {fm!r} must be 0 (off) or in [0.05, 1]")
+        if not isinstance(self.newton_full_step, bool):
+            raise ValueError(f"--newton-full-step {self.newton_full_step!r} must be true or false")
         if self.base not in BASE_PRESETS:
             raise ValueError(f"--base {self.base!r} is not one of {', '.join(BASE_PRESETS)}")
         if self.seed is not None and (isinstance(self.seed, bool) or not 0 <= self.seed < 2**32):
@@ -157,23 +167,42 @@ def papers_conditions(cfg: ClinicBenchConfig) -> ClinicBenchConfig:
 
 # -- one session in a worker ----------------------------------------------------
 @dataclass(frozen=True)
+class NewtonOptions:
+    """The benchmark's settings of its newton rows (:class:`~kneetune.tuners.newton.NewtonConfig`)."""
+
+    average_cycles: int = 1
+    fall_memory: float = 0.0
+    full_boundary_step: bool = False
+
+    @staticmethod
+    def of(cfg: ClinicBenchConfig) -> NewtonOptions:
+        return NewtonOptions(cfg.newton_average, float(cfg.newton_fall_memory), cfg.newton_full_step)
+
+    def config(self, prior_file: str | None = None) -> NewtonConfig:
+        return NewtonConfig(prior_file=prior_file, average_cycles=self.average_cycles,
+                            fall_memory=self.fall_memory, full_boundary_step=self.full_boundary_step)
+
+
+@dataclass(frozen=True)
 class SessionTask:
     row: str
     case: SessionCase
     prior_file: str | None = None
-    newton_average: int = 1
+    newton: NewtonOptions = field(default_factory=NewtonOptions)
 
 
-def row_settings(row: str, prior_file: str | None, newton_average: int = 1) -> tuple[str | None, Any]:
+def row_settings(row: str, prior_file: str | None,
+                 newton: NewtonOptions | None = None) -> tuple[str | None, Any]:
     """(registered tuner, its settings) of a row (None: the oracle-hold reference)."""
+    opts = newton or NewtonOptions()
     if row == HOLD_ROW:
         return None, None
     if row == PRIOR_ROW:
         if prior_file is None:
             raise ValueError("the newton+prior row needs its prior file")
-        return "newton", NewtonConfig(prior_file=prior_file, average_cycles=newton_average)
+        return "newton", opts.config(prior_file)
     if row == "newton":
-        return row, NewtonConfig(average_cycles=newton_average)
+        return row, opts.config()
     return row, registry.get(row).default_config()
 
 
@@ -187,7 +216,7 @@ def _worker_init(seed: int, conditions: WalkingConditions, factory: WalkerFactor
 def session_result(task: SessionTask, seed: int, conditions: WalkingConditions,
                    factory: WalkerFactory, cache: dict[str, Any] | None = None) -> dict[str, Any]:
     """One session's JSON document (metrics, per-update history, level samples for a prior)."""
-    tuner, settings = row_settings(task.row, task.prior_file, task.newton_average)
+    tuner, settings = row_settings(task.row, task.prior_file, task.newton)
     spec = None if tuner is None else registry.get(tuner)
     cfg = ExperimentConfig(tuner=tuner or "newton", subject="adult-compass")
     t0 = time.perf_counter()
@@ -371,7 +400,8 @@ def run_clinic_bench(cfg: ClinicBenchConfig, out_dir: str | Path, *, cases: Case
                 if doc is not None:
                     done[(row, case.person_id)] = doc
                 elif not report_only:
-                    tasks[k] = SessionTask(row, case, prior_file if row == PRIOR_ROW else None, cfg.newton_average)
+                    tasks[k] = SessionTask(row, case, prior_file if row == PRIOR_ROW else None,
+                                           NewtonOptions.of(cfg))
                 k += 1
         n_workers = max(1, min(workers, len(tasks), os.cpu_count() or 1)) if tasks else 1
         load0 = os.getloadavg()[0]
@@ -442,7 +472,8 @@ def ensure_prior(cfg: ClinicBenchConfig, out: Path, *, cases: CaseBuilder, worke
     train_cfg = dataclasses.replace(cfg, split="train", seed=None, population=cfg.prior_population)
     if not path.exists():
         train_cases, _ = cases(train_cfg, "train", cfg.prior_population, out / "cases-cache", workers=workers)
-        tasks = {i: SessionTask("newton", c) for i, c in enumerate(train_cases)}
+        # the prior is learnt from the benchmark's own newton row (its options) on the training split
+        tasks = {i: SessionTask("newton", c, newton=NewtonOptions.of(cfg)) for i, c in enumerate(train_cases)}
         n_workers = max(1, min(workers, len(tasks), os.cpu_count() or 1))
         seed = population_seed("train", None)
         fits, people = [], []
@@ -457,7 +488,8 @@ def ensure_prior(cfg: ClinicBenchConfig, out: Path, *, cases: CaseBuilder, worke
         base = NewtonConfig()
         prior = population_prior(fits, base.structure, base.prior_floor_sd)
         doc = {**prior.to_dict(), "model": "level", "split": "train", "seed": seed, "people": people,
-               "conditions": cfg.walking.to_dict(), "start": cfg.start, "target": cfg.target}
+               "conditions": cfg.walking.to_dict(), "start": cfg.start, "target": cfg.target,
+               "newton": dataclasses.asdict(NewtonOptions.of(cfg))}
         write_text_atomic(path, json.dumps(json_safe(doc), indent=1))
     doc = read_json(path, "newton prior")
     if not isinstance(doc, dict) or doc.get("split") != "train":

@@ -70,6 +70,22 @@ slopes, the Jacobian, are kept, instead of letting the forgetting RLS spread
 the jump over the slopes and re-learn the level over ``1 / (1 - lambda)``
 updates.
 
+**Falls** (``fall_memory`` > 0).  A fall is not a measurement (the walk restarts from standing
+and the session resets all four phases to the initial impedance), so the model learns nothing
+from it, and with the same model the tuner walks the same path back into the same fall: in the
+clinic benchmark 7 of 10 traced Newton sessions fell, most of them again and again at the same
+distance from the factory start (``scripts/clinic_newton_trace.py``; docs/clinic-benchmark.md).
+With ``fall_memory`` the tuner remembers each fall's offset ``s_f`` (the impedance in force plus
+the step that led to it: a reset of all four phases that no measurement followed) and keeps every
+later offset within the half-space ``s . d_f <= fall_memory |s_f|``, ``d_f = s_f / |s_f|``: the
+step is projected onto those half-spaces, so it may slide along them towards the target.
+
+**Boundary steps** (``full_boundary_step``).  ``gain`` damps the Newton step against overshoot;
+far from the target the QP's step is clipped by the action bound, and damping it too spends 1 /
+``gain`` updates per bound's travel for nothing.  With ``full_boundary_step`` the QP is solved over
+``|u_i| <= 1 / gain`` and then scaled by ``gain``: an interior step is damped as before, a clipped
+one reaches the bound.
+
 **Prior.**  ``prior_file``: a JSON written by ``kneetune pretrain --tuner
 newton --population N`` (:mod:`kneetune.experiment.prior`): per group the
 population's mean ``Theta`` and coefficient covariance, and the population's
@@ -177,6 +193,16 @@ class NewtonConfig:
     measured states (a clinic's averaged strides; 1: every update is used as it comes).  A
     measurement of one update is one gait cycle under a per-cycle protocol, so with 4 the model
     learns from 4-cycle means, as PICE's human protocol does for the whole session."""
+    fall_memory: float = 0.0
+    """After a fall (a reset of all four phases with no measurement of the step that led to it),
+    keep the impedance short of where it fell: every later offset ``s`` must satisfy
+    ``s . d <= fall_memory * |s_fall|`` along the fall's direction ``d = s_fall / |s_fall|`` from
+    the initial impedance (the reset returns there), the step projected onto those half-spaces
+    (module docstring, "Falls"); 0: off, the tuner walks the same path into the same fall."""
+    full_boundary_step: bool = False
+    """Take a step bounded by the trust region whole: the QP is solved over ``|u_i| <= 1 / gain``
+    and then scaled by ``gain``, so ``gain`` damps the Newton step but a step that the action bound
+    clips reaches it (False: every step at most ``gain`` of the bound)."""
     prior_file: str | None = None
     """A population prior (``kneetune pretrain --tuner newton``); None: the uninformed model."""
     prior_dither: float = 0.05
@@ -205,6 +231,10 @@ class NewtonConfig:
         _check_range("hold_deadband", self.hold_deadband, 0.0, 1.0)
         _check_range("safety_fraction", self.safety_fraction, 0.05, 1.0)
         _check_range("safety_sigmas", self.safety_sigmas, 0.0, 10.0)
+        if not (math.isfinite(self.fall_memory) and (self.fall_memory == 0 or 0.05 <= self.fall_memory <= 1.0)):
+            raise ValueError(f"newton fall_memory = {self.fall_memory} must be 0 (off) or in [0.05, 1]")
+        if not isinstance(self.full_boundary_step, bool):
+            raise ValueError(f"newton full_boundary_step = {self.full_boundary_step!r} must be true or false")
         _check_range("gate", self.gate, 0.5, 100.0)
         if not (math.isfinite(self.level_jump_gate) and (self.level_jump_gate == 0 or
                                                          1.0 <= self.level_jump_gate <= 100.0)):
@@ -519,16 +549,26 @@ class NewtonTuner:
         self.shortened = 0
         self.filter_restarts = 0
         self.averaging: list[Array] = []  #: measured states of the updates held so far (average_cycles)
+        #: per act(): the fraction of the step kept by the safety test (1: whole, 0: cut to nothing),
+        #: None for a hold or an averaging update
+        self.step_scales: list[float | None] = []
+        self.last_u: Array | None = None  #: the last action commanded, until its measurement is observed
+        #: falls remembered (fall_memory): per fall, the unit direction from the initial impedance and
+        #: the largest offset allowed along it
+        self.fall_dirs: list[Array] = []
+        self.fall_limits: list[float] = []
 
     # -- Tuner protocol ------------------------------------------------------
     def act(self, states: Array, rng: np.random.Generator) -> Array:
         c = self.config
+        self.last_u = np.zeros(N_U)  # a hold walks the impedance in force
         z = np.asarray(states, dtype=float).reshape(N_Z) / self.tol
         if not np.all(np.isfinite(z)):
             return np.zeros((N_PHASES, N_ACTION))
         if c.average_cycles > 1:
             self.averaging.append(z)
             if len(self.averaging) < c.average_cycles:
+                self.step_scales.append(None)
                 return np.zeros((N_PHASES, N_ACTION))  # hold: the same impedance, one more measurement
             z = np.mean(self.averaging, axis=0)
             self.averaging = []
@@ -541,6 +581,7 @@ class NewtonTuner:
         holding = c.hold and bool(inside.all())
         if holding and bool(np.all(np.abs(zh) <= c.hold_deadband)):
             self.holds += 1
+            self.step_scales.append(None)
             self.pred, self.pred_var = zh.copy(), np.zeros(N_Z)
             return np.zeros((N_PHASES, N_ACTION))
         u = self._newton_step(zh)
@@ -548,7 +589,9 @@ class NewtonTuner:
             u = u + self._dither(rng)
         u = np.clip(u, -1.0, 1.0)
         u = self._shorten(zh, u)
+        u = self._avoid_falls(u)
         self.steps += 1
+        self.last_u = u.copy()
         return u.reshape(N_PHASES, N_ACTION)
 
     def observe(self, states: Array, actions: Array, costs: Array, next_states: Array) -> None:
@@ -556,6 +599,7 @@ class NewtonTuner:
         z = np.asarray(states, dtype=float).reshape(N_Z) / self.tol
         zn = np.asarray(next_states, dtype=float).reshape(N_Z) / self.tol
         u = np.asarray(actions, dtype=float).reshape(N_U)
+        self.last_u = None  # the step was walked and measured: not a fall
         if not np.all(np.isfinite(u)):
             return
         if self.level:
@@ -569,7 +613,11 @@ class NewtonTuner:
             self.pred_var = self.ph + self.model.predicted_var(u)
 
     def notify_reset(self, phases: NDArray[np.bool_]) -> None:
-        mask = np.repeat(np.asarray(phases, dtype=bool).reshape(N_PHASES), N_ACTION)
+        reset = np.asarray(phases, dtype=bool).reshape(N_PHASES)
+        if self.config.fall_memory and self.level and reset.all() and self.last_u is not None:
+            self._remember_fall(np.clip(self.s + self.last_u, self.s_lo, self.s_hi))
+        self.last_u = None
+        mask = np.repeat(reset, N_ACTION)
         self.s[mask] = 0.0  # those phases are back at the initial impedance
         self.restart = True  # the impedance jumped back: the state estimate starts again
         self.averaging = []  # the held measurements were of the impedance before the reset
@@ -581,6 +629,8 @@ class NewtonTuner:
             "holds": self.holds,
             "shortened_steps": self.shortened,
             "filter_restarts": self.filter_restarts,
+            "step_scales": list(self.step_scales),
+            **({"falls_remembered": len(self.fall_dirs)} if self.config.fall_memory else {}),
             "noise_sd_tol": [float(v) for v in np.sqrt(self.model.sigma2)],
             "prior": self.has_prior,
             **({"level_jumps": self.model.jumps} if self.config.level_jump_gate else {}),
@@ -613,8 +663,8 @@ class NewtonTuner:
         g = self.model.jacobian()
         h = g.T @ g + c.damping * np.eye(N_U) + c.caution * self.model.uncertainty() + 1e-9 * np.eye(N_U)
         grad = g.T @ zh
-        ones = np.ones(N_U)
-        u = box_qp(h, grad, -ones, ones)
+        bound = np.ones(N_U) / (c.gain if c.full_boundary_step else 1.0)
+        u = box_qp(h, grad, -bound, bound)
         return np.asarray(c.gain * u, dtype=float)
 
     def _dither(self, rng: np.random.Generator) -> Array:
@@ -637,10 +687,39 @@ class NewtonTuner:
             a_pred = np.abs(zh + scale * du)
             worse = (a_pred + scale * sd > limit) & (a_pred > a_zh)
             if not worse.any():
+                self.step_scales.append(scale)
                 return u if scale == 1.0 else scale * u
             scale *= 0.5
             self.shortened += 1
+        self.step_scales.append(0.0)
         return np.zeros(N_U)
+
+
+    def _remember_fall(self, s_fall: Array) -> None:
+        """A fall at offset ``s_fall``: from now on stay within ``fall_memory`` of its distance
+        along its direction (a fall at the initial impedance itself teaches nothing)."""
+        norm = float(np.linalg.norm(s_fall))
+        if norm < 1e-9:
+            return
+        self.fall_dirs.append(s_fall / norm)
+        self.fall_limits.append(self.config.fall_memory * norm)
+
+    def _avoid_falls(self, u: Array) -> Array:
+        """Project the step so that the next offset keeps short of every remembered fall
+        (cyclic projections onto the half-spaces ``s . d <= limit``; a few sweeps)."""
+        if not self.fall_dirs:
+            return u
+        nxt = self.s + u
+        for _ in range(5):
+            moved = False
+            for d, lim in zip(self.fall_dirs, self.fall_limits, strict=True):
+                over = float(nxt @ d) - lim
+                if over > 1e-12:
+                    nxt = nxt - over * d
+                    moved = True
+            if not moved:
+                break
+        return np.asarray(np.clip(nxt - self.s, -1.0, 1.0), dtype=float)
 
 
 def build(config: NewtonConfig, ctx: BuildContext) -> Tuner:
