@@ -105,6 +105,7 @@ def trace_session(case: Any, row: str, settings: NewtonConfig, conditions: Walki
     return {
         "person": case.person_id, "row": row, "success": out.metrics["success"],
         "cycles": rec.cycles_run, "falls": rec.falls, "safety_resets": out.metrics["safety_resets"],
+        "walk_restarts": out.metrics["walk_restarts"],
         "wall_s": wall,
         "start_to_oracle_max": float(np.max(np.abs(d_so))), "start_to_oracle_rms": float(np.sqrt(np.mean(d_so**2))),
         "start_to_oracle_updates_at_gain": float(np.max(np.abs(d_so)) / max(settings.gain, 1e-9)),
@@ -131,13 +132,15 @@ def main() -> None:
     ap.add_argument("--prior", default=None, help="the newton+prior row's prior file")
     ap.add_argument("--newton", action="append", default=[], help="NewtonConfig override KEY=VALUE")
     ap.add_argument("--update", default="pice-human")
+    ap.add_argument("--no-restart", action="store_true", help="a full safety reset does not restart the walk")
     ap.add_argument("--verbose", action="store_true", help="print every update")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     bench = ClinicBenchConfig(population=args.population, split=args.split)
     cases, _ = default_cases(bench, args.split, args.population, Path(args.cache))
     want = [p for p in args.people.split(",") if p] or [c.person_id for c in cases]
-    conditions = dataclasses.replace(WalkingConditions(), update_protocol=args.update)
+    conditions = dataclasses.replace(WalkingConditions(), update_protocol=args.update,
+                                     restart_on_full_reset=not args.no_restart)
     settings = NewtonConfig(prior_file=args.prior, **_parse_overrides(args.newton))
     seed = DEFAULT_SEEDS[args.split]
     results = []

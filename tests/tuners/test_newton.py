@@ -321,7 +321,7 @@ def _known_model_tuner(jac: np.ndarray, **kw: object) -> NewtonTuner:
     params = group_params("causal")
     theta = [jac[2 * m:2 * m + 2, idx] / TOL.reshape(8, 1)[2 * m:2 * m + 2] for m, idx in enumerate(params)]
     prior = ModelPrior(Structure.CAUSAL, theta, [1e-6 * np.eye(len(i)) for i in params], np.full(8, 1e-4))
-    cfg = NewtonConfig(hold=False, prior_dither=0.0, **kw)  # type: ignore[arg-type]
+    cfg = NewtonConfig(**{"hold": False, "prior_dither": 0.0, **kw})  # type: ignore[arg-type]
     return NewtonTuner(cfg, TOL, prior, safety_box=np.full((4, 2), 100.0))
 
 
@@ -363,3 +363,21 @@ def test_a_full_boundary_step_reaches_the_action_bound_far_from_the_target() -> 
     a = _known_model_tuner(jac, gain=0.7, full_boundary_step=True).act(near, np.random.default_rng(0))
     b = _known_model_tuner(jac, gain=0.7).act(near, np.random.default_rng(0))
     assert 0.0 < a[0, 0] < 0.7 and a[0, 0] == pytest.approx(b[0, 0], rel=1e-6)
+
+
+def test_hold_on_estimate_keeps_still_when_one_noisy_measurement_is_outside() -> None:
+    jac, _, _ = _fall_case()
+    rng = np.random.default_rng(3)
+    outside = np.zeros((4, 2))
+    outside[1, 1] = 1.3 * TOL[1, 1]  # one noisy update: STE duration 1.3 tolerances out
+    acts = {}
+    for flag in (False, True):
+        tuner = _known_model_tuner(jac, hold=True, hold_on_estimate=flag, prior_dither=0.1)
+        for _ in range(12):  # at the target, measured inside: the tuner holds and learns the level
+            x = rng.uniform(-0.3, 0.3, (4, 2)) * TOL
+            u = tuner.act(x, rng)
+            assert np.all(u == 0.0)
+            tuner.observe(x, u, np.zeros(4), x)
+        acts[flag] = tuner.act(outside, rng)
+    assert np.any(acts[False] != 0.0)  # the measurement alone: out of the hold, dither and step
+    assert np.all(acts[True] == 0.0)  # the estimate is inside and within the deadband: still

@@ -421,3 +421,52 @@ def test_the_clinic_problem_tells_its_tuners_its_safety_box() -> None:
     limit = np.full((4, 2), 1.7)
     np.testing.assert_array_equal(ClinicProblem(target, r, safety_limit=limit).safety_box(), limit)
     np.testing.assert_array_equal(ClinicProblem(target, r).safety_box(), np.ones((4, 2)))
+
+
+class _CountingWalker:
+    """A stand-in continuous walker: records each walk and whether it started from standing."""
+
+    backend = "stub"
+
+    def __init__(self, subject: Subject, result: object) -> None:
+        self.subject = subject
+        self.result = result  # what every walk returns
+        self.state: object | None = None
+        self.falls = 0
+        self.from_standing: list[bool] = []
+
+    def set_pace(self, pace: object) -> None:
+        del pace
+
+    def restart(self) -> None:
+        self.state = None
+
+    def walk(self, impedance: Impedance, **kw: object) -> object:
+        del kw
+        del impedance
+        self.from_standing.append(self.state is None)
+        self.state = object()
+        return self.result
+
+
+def test_a_full_reset_to_the_initial_impedance_restarts_the_walk_from_standing() -> None:
+    from kneetune.experiment.clinic_session import ClinicWalker
+
+    subject = make_subject("adult-compass", mass_kg=70.0, height_m=1.75)
+    start = subject.nominal_impedance
+    other = Impedance.from_array(start.to_array() * 1.02)
+    real = make_continuous_simulator("mujoco", subject)
+    one = real.walk(start, cycles=1)
+    real.close()
+    inner = _CountingWalker(subject, one)
+    sim = ClinicWalker(inner, None, np.random.default_rng(0), restart_impedance=start)  # type: ignore[arg-type]
+    for imp in (start, start, other, other, start, start):
+        sim.walk(imp)
+    # the first walk starts from standing; walking the start again after another impedance (the
+    # session's full reset) restarts; holding the start does not
+    assert inner.from_standing == [True, False, False, False, True, False] and sim.restarts == 1
+    inner2 = _CountingWalker(subject, one)
+    sim2 = ClinicWalker(inner2, None, np.random.default_rng(0))  # type: ignore[arg-type]
+    for imp in (start, other, start):
+        sim2.walk(imp)
+    assert inner2.from_standing == [True, False, False] and sim2.restarts == 0  # without the rule: never

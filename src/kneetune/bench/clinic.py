@@ -45,6 +45,12 @@ def command_line(cfg: ClinicBenchConfig, workers: int) -> str:
         parts.append(f"--newton-fall-memory {cfg.newton_fall_memory:g}")
     if cfg.newton_full_step != default.newton_full_step:
         parts.append("--newton-full-step" if cfg.newton_full_step else "--no-newton-full-step")
+    if cfg.newton_hold_on_estimate != default.newton_hold_on_estimate:
+        parts.append("--newton-hold-on-estimate" if cfg.newton_hold_on_estimate else "--no-newton-hold-on-estimate")
+    if cfg.newton_level_jump_gate != default.newton_level_jump_gate:
+        parts.append(f"--newton-level-jump-gate {cfg.newton_level_jump_gate:g}")
+    if cfg.conditions == "clinic" and not w.restart_on_full_reset:
+        parts.append("--no-restart-on-reset")
     if "newton+prior" in cfg.resolved_rows():
         parts.append(f"--prior-population {cfg.prior_population}")
     return " ".join(parts)

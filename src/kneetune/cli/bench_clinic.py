@@ -64,10 +64,17 @@ def bench_clinic_cmd(
                                                 "many updates and learn from their mean.")] = 1,
     newton_fall_memory: Annotated[float, typer.Option(min=0.0, max=1.0, help="The newton rows keep short of "
                                                       "where they fell, at this fraction of the fall's "
-                                                      "distance (0: off).")] = 0.0,
+                                                      "distance (0: off).")] = 0.8,
     newton_full_step: Annotated[bool, typer.Option(help="The newton rows take a step clipped by the action "
                                                    "bound whole (the gain damps interior steps only).")]
-    = False,
+    = True,
+    newton_hold_on_estimate: Annotated[bool, typer.Option(help="The newton rows also hold while their "
+                                                          "model's estimate is inside the tolerance.")] = True,
+    newton_level_jump_gate: Annotated[float, typer.Option(min=0.0, max=100.0, help="The newton rows take an "
+                                                          "innovation beyond this many sd as a jump of the "
+                                                          "level (0: off).")] = 3.0,
+    restart_on_reset: Annotated[bool, typer.Option(help="A safety reset of all four phases restarts the walk "
+                                                   "from standing, as a fall does.")] = True,
     prior_population: Annotated[int, typer.Option(min=1, max=10_000, help="Training-split people "
                                                   "newton+prior's prior is learnt from.")] = 20,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
@@ -87,11 +94,14 @@ def bench_clinic_cmd(
         from kneetune.experiment.clinic_session import WalkingConditions
 
         walk = WalkingConditions(walking=walking, noise=noise, speed_drift_per_100_cycles=drift,
-                                 max_cycles=max_cycles, update_protocol=update, stride_model=stride_model)
+                                 max_cycles=max_cycles, update_protocol=update, stride_model=stride_model,
+                                 restart_on_full_reset=restart_on_reset)
         cfg = ClinicBenchConfig(population=population, split=split, seed=seed, start=start, target=target,
                                 rows=parse_rows(tuners), conditions=conditions, walking=walk, backend=backend,
                                 prior_population=prior_population, base=base, newton_average=newton_average,
-                                newton_fall_memory=newton_fall_memory, newton_full_step=newton_full_step)
+                                newton_fall_memory=newton_fall_memory, newton_full_step=newton_full_step,
+                                newton_hold_on_estimate=newton_hold_on_estimate,
+                                newton_level_jump_gate=newton_level_jump_gate)
         if conditions == "papers":
             from kneetune.experiment.clinic_bench import papers_conditions
 

@@ -110,11 +110,15 @@ class ClinicBenchConfig:
     """The population's base walker (:data:`kneetune.subjects.population.BASE_PRESETS`)."""
     newton_average: int = 1
     """The newton and newton+prior rows' ``average_cycles`` (:class:`~kneetune.tuners.newton.NewtonConfig`)."""
-    newton_fall_memory: float = 0.0
-    """The newton rows' ``fall_memory`` (0: off; docs/clinic-benchmark.md has the measurement behind
-    the default)."""
-    newton_full_step: bool = False
+    newton_fall_memory: float = 0.8
+    """The newton rows' ``fall_memory`` (0: off).  The four newton defaults here were chosen on the
+    training split (docs/clinic-benchmark.md, "Fifth version"), never on the test split."""
+    newton_full_step: bool = True
     """The newton rows' ``full_boundary_step``."""
+    newton_hold_on_estimate: bool = True
+    """The newton rows' ``hold_on_estimate``."""
+    newton_level_jump_gate: float = 3.0
+    """The newton rows' ``level_jump_gate`` (0: off)."""
 
     def __post_init__(self) -> None:
         n = self.population
@@ -136,6 +140,11 @@ class ClinicBenchConfig:
             raise ValueError(f"--newton-fall-memory {fm!r} must be 0 (off) or in [0.05, 1]")
         if not isinstance(self.newton_full_step, bool):
             raise ValueError(f"--newton-full-step {self.newton_full_step!r} must be true or false")
+        if not isinstance(self.newton_hold_on_estimate, bool):
+            raise ValueError(f"--newton-hold-on-estimate {self.newton_hold_on_estimate!r} must be true or false")
+        jg = self.newton_level_jump_gate
+        if isinstance(jg, bool) or not isinstance(jg, (int, float)) or not (jg == 0 or 1.0 <= jg <= 100.0):
+            raise ValueError(f"--newton-level-jump-gate {jg!r} must be 0 (off) or in [1, 100]")
         if self.base not in BASE_PRESETS:
             raise ValueError(f"--base {self.base!r} is not one of {', '.join(BASE_PRESETS)}")
         if self.seed is not None and (isinstance(self.seed, bool) or not 0 <= self.seed < 2**32):
@@ -173,14 +182,18 @@ class NewtonOptions:
     average_cycles: int = 1
     fall_memory: float = 0.0
     full_boundary_step: bool = False
+    hold_on_estimate: bool = False
+    level_jump_gate: float = 0.0
 
     @staticmethod
     def of(cfg: ClinicBenchConfig) -> NewtonOptions:
-        return NewtonOptions(cfg.newton_average, float(cfg.newton_fall_memory), cfg.newton_full_step)
+        return NewtonOptions(cfg.newton_average, float(cfg.newton_fall_memory), cfg.newton_full_step,
+                             cfg.newton_hold_on_estimate, float(cfg.newton_level_jump_gate))
 
     def config(self, prior_file: str | None = None) -> NewtonConfig:
         return NewtonConfig(prior_file=prior_file, average_cycles=self.average_cycles,
-                            fall_memory=self.fall_memory, full_boundary_step=self.full_boundary_step)
+                            fall_memory=self.fall_memory, full_boundary_step=self.full_boundary_step,
+                            hold_on_estimate=self.hold_on_estimate, level_jump_gate=self.level_jump_gate)
 
 
 @dataclass(frozen=True)

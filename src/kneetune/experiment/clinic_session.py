@@ -106,6 +106,14 @@ class WalkingConditions:
     """The session's stopping rule: ``held`` (the clinic's) or ``phase`` (the authors' per-phase rule)."""
     success_window: int = 10
     success_required: int = 8
+    restart_on_full_reset: bool = True
+    """A safety reset of all four phases to the initial impedance also restarts the walk from
+    standing, as a fall does (:class:`ClinicWalker`): in continuous walking the walker can settle
+    into another gait (a limit cycle with the STE/SWF boundary moved by 10 % of the cycle) in which
+    the initial impedance itself violates its box, and the reset rule then loops to the end of the
+    session (measured: 5 of 15 training sessions of Newton, 28-48 of 50 updates in resets).  The
+    reset sends the person back to the gait "known to be safe" only if it restarts the walk.
+    False: the first versions' rule (impedance reset only)."""
     update_protocol: str = "pice-human"
     """``pice-human`` (default): the one published human-in-the-loop protocol (PICE, section
     IV-A): an update every 4 cycles, the features averaged over them "to reduce noise introduced
@@ -126,6 +134,7 @@ class WalkingConditions:
         check_number("speed_drift_per_100_cycles", self.speed_drift_per_100_cycles, -0.2, 0.2)
         check_flag("safety_from_start", self.safety_from_start)
         check_flag("stride_variability", self.stride_variability)
+        check_flag("restart_on_full_reset", self.restart_on_full_reset)
         if self.stride_model not in STRIDE_MODELS:
             raise ValueError(f"stride model {self.stride_model!r} is not one of {', '.join(STRIDE_MODELS)}")
         if self.update_protocol not in UPDATE_PROTOCOLS:
@@ -203,7 +212,8 @@ class ClinicWalker(WalkerView):
 
     def __init__(self, walker: ContinuousSimulator, stride: StrideDraw | None,
                  rng: np.random.Generator, *, speed_drift_per_100_cycles: float = 0.0,
-                 base_pace: GaitVariation = NOMINAL_GAIT, stride_model: str = "persistent") -> None:
+                 base_pace: GaitVariation = NOMINAL_GAIT, stride_model: str = "persistent",
+                 restart_impedance: Impedance | None = None) -> None:
         if stride_model not in STRIDE_MODELS:
             raise ValueError(f"stride model {stride_model!r} is not one of {', '.join(STRIDE_MODELS)}")
         super().__init__(walker)
@@ -216,6 +226,11 @@ class ClinicWalker(WalkerView):
         self.seconds: list[float] = []  #: per cycle walked (a fallen cycle: one hip period)
         self.update_seconds: list[float] = []  #: per walk (one update of a session)
         self.paces: list[GaitVariation] = []
+        #: walking this impedance right after another one restarts the walk from standing (the
+        #: session's initial impedance: a reset of all four phases); None: never
+        self._restart_at = None if restart_impedance is None else restart_impedance.to_vector()
+        self._last: NDArray[np.float64] | None = None
+        self.restarts = 0  #: walks restarted from standing by a full reset (falls not counted)
 
     @property
     def falls(self) -> int:
@@ -251,6 +266,13 @@ class ClinicWalker(WalkerView):
             raise ValueError("a clinic walker draws its own stride variation")
         out: list[WalkResult] = []
         n0 = len(self.seconds)
+        vec = impedance.to_vector()
+        if (self._restart_at is not None and self._last is not None and np.array_equal(vec, self._restart_at)
+                and not np.array_equal(self._last, self._restart_at)):
+            if self._walker.state is not None:  # (after a fall the walk restarts anyway)
+                self.restarts += 1
+            self._walker.restart()
+        self._last = vec
         for _ in range(cycles):
             pace = self.pace()
             self.paces.append(pace)
@@ -408,7 +430,9 @@ def run_session(cfg: ExperimentConfig, spec: TunerSpec[Any] | None, case: Sessio
     sim = ClinicWalker(walker, case.stride if conditions.stride_variability else None,
                        np.random.default_rng(s_stride),
                        speed_drift_per_100_cycles=conditions.speed_drift_per_100_cycles, base_pace=case.pace,
-                       stride_model=conditions.stride_model)
+                       stride_model=conditions.stride_model,
+                       restart_impedance=(case.oracle if spec is None else case.start)
+                       if conditions.restart_on_full_reset else None)
     case = dataclasses.replace(case, problem=dataclasses.replace(
         case.problem, bounds=conditions.bounds(case.problem.bounds)))
     start = case.start
@@ -434,6 +458,7 @@ def run_session(cfg: ExperimentConfig, spec: TunerSpec[Any] | None, case: Sessio
     metrics = session_metrics(rec, sim.update_seconds, protocol, case.target_profile_rad)
     metrics["oracle_rms_deg"] = case.oracle_rms_deg
     metrics["walker_falls"] = sim.falls - falls0
+    metrics["walk_restarts"] = sim.restarts
     metrics["safety_limit"] = None if limit is None else limit.tolist()
     return SessionOutcome(rec, list(sim.update_seconds), metrics)
 

@@ -84,7 +84,16 @@ step is projected onto those half-spaces, so it may slide along them towards the
 far from the target the QP's step is clipped by the action bound, and damping it too spends 1 /
 ``gain`` updates per bound's travel for nothing.  With ``full_boundary_step`` the QP is solved over
 ``|u_i| <= 1 / gain`` and then scaled by ``gain``: an interior step is damped as before, a clipped
-one reaches the bound.
+one reaches the bound.  With ``trust_region`` the bound itself adapts to the model's last
+prediction (halved, to 1/8 at least, after a miss by more than 2 tolerances; doubled, to 1 at
+most, after one within 1): the features are not smooth everywhere (the STE/SWF boundary jumps
+between two near-equal minima, the STE peak saturates), and a linear model steps on past such a
+jump.
+
+**Hold on the estimate** (``hold_on_estimate``).  The hold rule is entered when the measurement is
+inside; under the clinic's noise a 4-cycle mean at the right impedance is all inside for about 65 %
+of the updates, and every other update brought the dither and a step back.  With
+``hold_on_estimate`` the rule is also entered while the model's estimate is inside.
 
 **Prior.**  ``prior_file``: a JSON written by ``kneetune pretrain --tuner
 newton --population N`` (:mod:`kneetune.experiment.prior`): per group the
@@ -173,6 +182,11 @@ class NewtonConfig:
     hold: bool = True
     """Hold (no dither, no step within the deadband) while every phase is inside its tolerance."""
     hold_deadband: float = 0.5
+    hold_on_estimate: bool = False
+    """Hold also while the model's estimate of the state is inside the tolerance in every phase,
+    not only while the measurement is: near the target a noisy measurement outside the tolerance
+    (at the oracle's impedance a 4-cycle mean of the clinic is all inside for about 65 % of the
+    updates) otherwise brings the dither back and walks the tuner off the target."""
     """While holding, step only if a state estimate is beyond this fraction of its tolerance."""
     filter: bool = True
     """Estimate the noise-free state with the model (Kalman filter); off: use the measurement."""
@@ -199,6 +213,11 @@ class NewtonConfig:
     ``s . d <= fall_memory * |s_fall|`` along the fall's direction ``d = s_fall / |s_fall|`` from
     the initial impedance (the reset returns there), the step projected onto those half-spaces
     (module docstring, "Falls"); 0: off, the tuner walks the same path into the same fall."""
+    trust_region: bool = False
+    """Adapt the step bound to how well the model predicted the last step: halve it (down to 1/8
+    of the action bound) when the measured state missed the prediction by more than 2 tolerances
+    in some component, double it (up to the bound) when it came within 1 (module docstring,
+    "Boundary steps"); False: the bound is always the action bound."""
     full_boundary_step: bool = False
     """Take a step bounded by the trust region whole: the QP is solved over ``|u_i| <= 1 / gain``
     and then scaled by ``gain``, so ``gain`` damps the Newton step but a step that the action bound
@@ -233,6 +252,10 @@ class NewtonConfig:
         _check_range("safety_sigmas", self.safety_sigmas, 0.0, 10.0)
         if not (math.isfinite(self.fall_memory) and (self.fall_memory == 0 or 0.05 <= self.fall_memory <= 1.0)):
             raise ValueError(f"newton fall_memory = {self.fall_memory} must be 0 (off) or in [0.05, 1]")
+        if not isinstance(self.hold_on_estimate, bool):
+            raise ValueError(f"newton hold_on_estimate = {self.hold_on_estimate!r} must be true or false")
+        if not isinstance(self.trust_region, bool):
+            raise ValueError(f"newton trust_region = {self.trust_region!r} must be true or false")
         if not isinstance(self.full_boundary_step, bool):
             raise ValueError(f"newton full_boundary_step = {self.full_boundary_step!r} must be true or false")
         _check_range("gate", self.gate, 0.5, 100.0)
@@ -556,6 +579,8 @@ class NewtonTuner:
         #: falls remembered (fall_memory): per fall, the unit direction from the initial impedance and
         #: the largest offset allowed along it
         self.fall_dirs: list[Array] = []
+        self.radius = 1.0  #: the step bound [maximum steps] (trust_region)
+        self.tr_pred: Array | None = None  #: the model's prediction of the next measured state
         self.fall_limits: list[float] = []
 
     # -- Tuner protocol ------------------------------------------------------
@@ -572,13 +597,20 @@ class NewtonTuner:
                 return np.zeros((N_PHASES, N_ACTION))  # hold: the same impedance, one more measurement
             z = np.mean(self.averaging, axis=0)
             self.averaging = []
+        if c.trust_region and self.tr_pred is not None:
+            miss = float(np.max(np.abs(z - self.tr_pred)))
+            if miss > 2.0:
+                self.radius = max(self.radius * 0.5, 0.125)
+            elif miss < 1.0:
+                self.radius = min(self.radius * 2.0, 1.0)
+        self.tr_pred = None
         if self.level:
             self.model.update(np.concatenate(([1.0], self.s)), z)
             zh = self.model.level(self.s)[0]
         else:
             zh = self._estimate(z)
         inside = np.all(np.abs(z.reshape(N_PHASES, N_STATE)) <= 1.0, axis=1)
-        holding = c.hold and bool(inside.all())
+        holding = c.hold and (bool(inside.all()) or (c.hold_on_estimate and bool(np.all(np.abs(zh) <= 1.0))))
         if holding and bool(np.all(np.abs(zh) <= c.hold_deadband)):
             self.holds += 1
             self.step_scales.append(None)
@@ -592,6 +624,8 @@ class NewtonTuner:
         u = self._avoid_falls(u)
         self.steps += 1
         self.last_u = u.copy()
+        if c.trust_region:
+            self.tr_pred = zh + self.model.jacobian() @ u
         return u.reshape(N_PHASES, N_ACTION)
 
     def observe(self, states: Array, actions: Array, costs: Array, next_states: Array) -> None:
@@ -620,6 +654,7 @@ class NewtonTuner:
         mask = np.repeat(reset, N_ACTION)
         self.s[mask] = 0.0  # those phases are back at the initial impedance
         self.restart = True  # the impedance jumped back: the state estimate starts again
+        self.tr_pred = None
         self.averaging = []  # the held measurements were of the impedance before the reset
 
     def stats(self) -> dict[str, Any]:
@@ -630,6 +665,7 @@ class NewtonTuner:
             "shortened_steps": self.shortened,
             "filter_restarts": self.filter_restarts,
             "step_scales": list(self.step_scales),
+            **({"radius": self.radius} if self.config.trust_region else {}),
             **({"falls_remembered": len(self.fall_dirs)} if self.config.fall_memory else {}),
             "noise_sd_tol": [float(v) for v in np.sqrt(self.model.sigma2)],
             "prior": self.has_prior,
@@ -663,7 +699,7 @@ class NewtonTuner:
         g = self.model.jacobian()
         h = g.T @ g + c.damping * np.eye(N_U) + c.caution * self.model.uncertainty() + 1e-9 * np.eye(N_U)
         grad = g.T @ zh
-        bound = np.ones(N_U) / (c.gain if c.full_boundary_step else 1.0)
+        bound = np.full(N_U, self.radius) / (c.gain if c.full_boundary_step else 1.0)
         u = box_qp(h, grad, -bound, bound)
         return np.asarray(c.gain * u, dtype=float)
 
