@@ -381,3 +381,20 @@ def test_hold_on_estimate_keeps_still_when_one_noisy_measurement_is_outside() ->
         acts[flag] = tuner.act(outside, rng)
     assert np.any(acts[False] != 0.0)  # the measurement alone: out of the hold, dither and step
     assert np.all(acts[True] == 0.0)  # the estimate is inside and within the deadband: still
+
+
+def test_the_trust_region_shrinks_after_a_missed_prediction_and_grows_back() -> None:
+    jac, x0, _ = _fall_case()
+    tuner = _known_model_tuner(jac, trust_region=True)
+    rng = np.random.default_rng(0)
+    u = tuner.act(x0, rng)
+    assert np.max(np.abs(u)) == pytest.approx(0.7, abs=1e-3) and tuner.radius == 1.0
+    tuner.observe(x0, u, np.zeros(4), x0)
+    # the state jumps by 3 tolerances in every component against the prediction: the bound halves
+    jumped = x0 + 3.0 * TOL * np.sign(x0 + 1e-12)
+    u2 = tuner.act(jumped, rng)
+    assert tuner.radius == 0.5 and np.max(np.abs(u2)) <= 0.5 * 0.7 + 1e-9
+    tuner.observe(jumped, u2, np.zeros(4), jumped)
+    assert tuner.tr_pred is not None
+    tuner.act((tuner.tr_pred * TOL.reshape(8)).reshape(4, 2), rng)  # exactly as predicted: it doubles
+    assert tuner.radius == 1.0
