@@ -65,16 +65,19 @@ def bench_clinic_cmd(
     newton_fall_memory: Annotated[float, typer.Option(min=0.0, max=1.0, help="The newton rows keep short of "
                                                       "where they fell, at this fraction of the fall's "
                                                       "distance (0: off).")] = 0.8,
-    newton_full_step: Annotated[bool, typer.Option(help="The newton rows take a step clipped by the action "
-                                                   "bound whole (the gain damps interior steps only).")]
-    = True,
-    newton_hold_on_estimate: Annotated[bool, typer.Option(help="The newton rows also hold while their "
-                                                          "model's estimate is inside the tolerance.")] = True,
+    newton_full_step: Annotated[bool | None, typer.Option(help="The newton rows take a step clipped by the "
+                                                          "action bound whole (the gain damps interior "
+                                                          "steps only). Default: on.", show_default=False)]
+    = None,
+    newton_hold_on_estimate: Annotated[bool | None, typer.Option(help="The newton rows also hold while their "
+                                                                 "model's estimate is inside the tolerance. "
+                                                                 "Default: on.", show_default=False)] = None,
     newton_level_jump_gate: Annotated[float, typer.Option(min=0.0, max=100.0, help="The newton rows take an "
                                                           "innovation beyond this many sd as a jump of the "
                                                           "level (0: off).")] = 3.0,
-    restart_on_reset: Annotated[bool, typer.Option(help="A safety reset of all four phases restarts the walk "
-                                                   "from standing, as a fall does.")] = True,
+    restart_on_reset: Annotated[bool | None, typer.Option(help="A safety reset of all four phases restarts the "
+                                                          "walk from standing, as a fall does. Default: on.",
+                                                          show_default=False)] = None,
     prior_population: Annotated[int, typer.Option(min=1, max=10_000, help="Training-split people "
                                                   "newton+prior's prior is learnt from.")] = 20,
     backend: Annotated[BackendName, typer.Option(help="Physics engine.")] = "mujoco",
@@ -95,13 +98,15 @@ def bench_clinic_cmd(
 
         walk = WalkingConditions(walking=walking, noise=noise, speed_drift_per_100_cycles=drift,
                                  max_cycles=max_cycles, update_protocol=update, stride_model=stride_model,
-                                 restart_on_full_reset=restart_on_reset)
+                                 restart_on_full_reset=WalkingConditions.restart_on_full_reset
+                                 if restart_on_reset is None else restart_on_reset)
         cfg = ClinicBenchConfig(population=population, split=split, seed=seed, start=start, target=target,
                                 rows=parse_rows(tuners), conditions=conditions, walking=walk, backend=backend,
                                 prior_population=prior_population, base=base, newton_average=newton_average,
-                                newton_fall_memory=newton_fall_memory, newton_full_step=newton_full_step,
-                                newton_hold_on_estimate=newton_hold_on_estimate,
-                                newton_level_jump_gate=newton_level_jump_gate)
+                                newton_fall_memory=newton_fall_memory, newton_level_jump_gate=newton_level_jump_gate,
+                                **{k: v for k, v in (("newton_full_step", newton_full_step),
+                                                     ("newton_hold_on_estimate", newton_hold_on_estimate))
+                                   if v is not None})
         if conditions == "papers":
             from kneetune.experiment.clinic_bench import papers_conditions
 
