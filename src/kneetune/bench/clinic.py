@@ -40,6 +40,17 @@ def command_line(cfg: ClinicBenchConfig, workers: int) -> str:
         parts.append(f"--base {cfg.base}")
     if cfg.newton_average != 1:
         parts.append(f"--newton-average {cfg.newton_average}")
+    default = type(cfg)()
+    if cfg.newton_fall_memory != default.newton_fall_memory:
+        parts.append(f"--newton-fall-memory {cfg.newton_fall_memory:g}")
+    if cfg.newton_full_step != default.newton_full_step:
+        parts.append("--newton-full-step" if cfg.newton_full_step else "--no-newton-full-step")
+    if cfg.newton_hold_on_estimate != default.newton_hold_on_estimate:
+        parts.append("--newton-hold-on-estimate" if cfg.newton_hold_on_estimate else "--no-newton-hold-on-estimate")
+    if cfg.newton_level_jump_gate != default.newton_level_jump_gate:
+        parts.append(f"--newton-level-jump-gate {cfg.newton_level_jump_gate:g}")
+    if cfg.conditions == "clinic" and not w.restart_on_full_reset:
+        parts.append("--no-restart-on-reset")
     if "newton+prior" in cfg.resolved_rows():
         parts.append(f"--prior-population {cfg.prior_population}")
     return " ".join(parts)
