@@ -38,16 +38,22 @@ def _wait(c: Any, sid: str, cond: Any, timeout: float = 240.0) -> dict[str, Any]
         time.sleep(0.1)
 
 
+def _start(c: Any, subject: str, tuner: str) -> str:
+    """A virtual-leg session that walks on (its success rule never ends it); its id."""
+    body = {"plant": "virtual-leg", "subject": subject, "tuner": tuner,
+            "protocol": {"max_cycles": 1000, "success_window": 1000, "success_required": 1000}}
+    r = c.post("/api/sessions", headers=H, json=body)
+    assert r.status_code == 200, r.text
+    sid: str = r.json()["id"]
+    return sid
+
+
 def test_a_virtual_leg_session_and_safe(tmp_path: Path) -> None:
     require_sdk()
     import pyarrow.parquet as pq
 
     with _client(tmp_path) as c:
-        body = {"plant": "virtual-leg", "subject": "adult-compass", "tuner": "fpi",
-                "protocol": {"max_cycles": 1000, "success_window": 1000, "success_required": 1000}}
-        r = c.post("/api/sessions", headers=H, json=body)
-        assert r.status_code == 200, r.text
-        sid = r.json()["id"]
+        sid = _start(c, "adult-compass", "fpi")
         s = _wait(c, sid, lambda s: s["updates"] >= 3)
         assert s["leg"]["rate_hz"] is not None and s["leg"]["ticks"] > 0
         trial = c.app.state.server.sessions[sid].trial
@@ -77,11 +83,7 @@ def test_a_virtual_leg_session_on_the_footed_adult_runs_at_the_legs_rate(tmp_pat
     it: BENCHMARKS.md, serve-leg)."""
     require_sdk()
     with _client(tmp_path) as c:
-        body = {"plant": "virtual-leg", "subject": "adult", "tuner": "newton",
-                "protocol": {"max_cycles": 1000, "success_window": 1000, "success_required": 1000}}
-        r = c.post("/api/sessions", headers=H, json=body)
-        assert r.status_code == 200, r.text
-        sid = r.json()["id"]
+        sid = _start(c, "adult", "newton")
         s = _wait(c, sid, lambda s: s["updates"] >= 1 or s["state"] in ("stopped", "error"))
         assert s["state"] != "error", s
         assert s["leg"]["rate_target_hz"] == 300.0

@@ -58,14 +58,19 @@ def scan_ranges(sim_factory: object, subject: Subject) -> list[ParameterScan]:
                 arr = base.copy()
                 arr[i, j] = v
                 flags.append(_clean(sim, Impedance.from_array(arr)))
-            centre = FACTORS.index(1.0) if j < 2 else OFFSETS_DEG.index(0.0)
-            lo = hi = centre
-            while lo > 0 and flags[lo - 1]:
-                lo -= 1
-            while hi < len(values) - 1 and flags[hi + 1]:
-                hi += 1
+            lo, hi = clean_run(flags, FACTORS.index(1.0) if j < 2 else OFFSETS_DEG.index(0.0))
             out.append(ParameterScan(ph.name, name, values, tuple(flags), values[lo], values[hi]))
     return out
+
+
+def clean_run(flags: list[bool], centre: int) -> tuple[int, int]:
+    """First and last index of the run of clean values around ``centre`` (the nominal's)."""
+    lo = hi = centre
+    while lo > 0 and flags[lo - 1]:
+        lo -= 1
+    while hi < len(flags) - 1 and flags[hi + 1]:
+        hi += 1
+    return lo, hi
 
 
 def format_scans(scans: list[ParameterScan], nominal: Impedance) -> str:

@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 from kneetune.impedance import PARAMETER_SHORT, Impedance, ImpedanceRange
 from kneetune.phases import PHASES, Phase
 from kneetune.sim.clean import MIN_PHASE_S, STF_PEAK_DEG, SWF_PEAK_DEG
-from kneetune.sim.feasibility import FACTORS, OFFSETS_DEG, ParameterScan
+from kneetune.sim.feasibility import FACTORS, OFFSETS_DEG, ParameterScan, clean_run
 from kneetune.subjects.model import Subject
 from kneetune.subjects.variation import NOMINAL_GAIT, GaitVariation
 
@@ -187,12 +187,7 @@ def scan_footed_ranges(subject: Subject, *, phases: tuple[str, ...] = PHASE_NAME
                 checks.append(check_walk(subject, Impedance.from_array(arr), cycles=cycles, settle=settle,
                                          max_torque_nm_per_kg=max_torque_nm_per_kg))
             flags = [c.clean for c in checks]
-            centre = FACTORS.index(1.0) if j < 2 else OFFSETS_DEG.index(0.0)
-            lo = hi = centre
-            while lo > 0 and flags[lo - 1]:
-                lo -= 1
-            while hi < len(values) - 1 and flags[hi + 1]:
-                hi += 1
+            lo, hi = clean_run(flags, FACTORS.index(1.0) if j < 2 else OFFSETS_DEG.index(0.0))
             scan = ParameterScan(ph, name, values, tuple(flags), values[lo], values[hi])
             out.append(FootedScan(scan, tuple(checks)))
     return out
