@@ -183,3 +183,17 @@ def test_the_varied_judge_walks_seeded_varied_walks_and_falls_if_any_falls(peopl
     f = peaks_of(flat)
     assert f[0] == f[2] and f != p
     assert falling.fell
+
+
+def test_a_changed_walker_is_not_served_the_old_walkers_cases(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cache key holds the person's walker model: the same person on a walker whose admissible box
+    changed (what the footed adult's STF interval did) keys another case; the person alone did not."""
+    from kneetune.experiment.clinic_cases import reference_key
+    from kneetune.subjects import presets_foot
+
+    person = draw_population(1, "test", base="adult", walks=lambda p: True).people[0]
+    before = reference_key(person, "normative", "mujoco", FAST)
+    assert reference_key(person, "normative", "mujoco", FAST) == before
+    wider = tuple((k_lo * 0.5, *rest) for k_lo, *rest in presets_foot.FOOT_RANGE)
+    monkeypatch.setattr(presets_foot, "FOOT_RANGE", wider)
+    assert reference_key(person, "normative", "mujoco", FAST) != before

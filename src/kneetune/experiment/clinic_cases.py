@@ -7,7 +7,9 @@ against (the request, or the nearest reachable features when it is out of reach:
 :func:`kneetune.task.reachable.nearest_reachable`), the distance moved, the oracle's impedance,
 the 101-point knee curves of the target and of the oracle's best, and the time it took.  Results
 are cached per person on disk (``cache_dir``), written atomically, under a hash of everything
-that determines them, so a 100-person benchmark computes each person once.
+that determines them (the person's walker model among them, :func:`kneetune.subjects.walker_id.model_digest`:
+a changed walker is never served a case of the old one), so a 100-person benchmark computes each
+person once.
 
 **The walker of the measurements.**  Targets and the oracle are measured on the person walking
 continuously, as in a session: every evaluation restarts from the person's nominal heel strike
@@ -92,6 +94,7 @@ from kneetune.sim.results import EvaluationMode, WalkResult
 from kneetune.subjects.model import Subject
 from kneetune.subjects.population import Person, Population, draw_population, mean_nominal
 from kneetune.subjects.variation import GaitVariation
+from kneetune.subjects.walker_id import model_digest
 from kneetune.task.initial import InitialConfig, draw_initial
 from kneetune.task.normative import normative_target_at_speed
 from kneetune.task.problem import ActionStep, TuningProblem
@@ -346,10 +349,15 @@ def requested_target(person: Person, subject: Subject, kind: str, backend: str,
     return normative_target_at_speed(person.pace.speed_m_per_s, subject.leg_length_m, feats.duration_s)
 
 
+def reference_key(person: Person, kind: str, backend: str, config: ReachConfig, walking: str = "continuous") -> str:
+    """The cache key of a person's reference (target and oracle): everything that determines it."""
+    return _key(CACHE_VERSION, "reference", person.to_dict(), model_digest(person.subject()), kind, backend,
+                asdict(config), walking, [JUDGE_WALKS, JUDGE_MEAN_CYCLES, JUDGE_CV_SCALE, ENDURANCE_CYCLES])
+
+
 def _reference(person: Person, kind: str, backend: str, config: ReachConfig, cache_dir: Path | None,
                walking: str = "continuous") -> _Reference:
-    key = _key(CACHE_VERSION, "reference", person.to_dict(), kind, backend, asdict(config), walking,
-               [JUDGE_WALKS, JUDGE_MEAN_CYCLES, JUDGE_CV_SCALE, ENDURANCE_CYCLES])
+    key = reference_key(person, kind, backend, config, walking)
     path = None if cache_dir is None else cache_dir / f"{person.id}-{kind}-{key}.json"
     if path is not None and path.is_file():
         d = json.loads(path.read_text())
@@ -411,7 +419,7 @@ def _judged_reach(person: Person, subject: Subject, problem: TuningProblem, back
 def _draw_start(person: Person, subject: Subject, start: str, kind: str, problem: TuningProblem,
                 oracle: Impedance, backend: str, cache_dir: Path | None,
                 walking: str = "continuous") -> tuple[Impedance, float]:
-    key = _key(START_CACHE_VERSION, "start", person.to_dict(), start, kind, backend,
+    key = _key(START_CACHE_VERSION, "start", person.to_dict(), model_digest(subject), start, kind, backend,
                [float(v) for v in oracle.to_vector()], _target_dict(problem.target), walking)
     path = None if cache_dir is None else cache_dir / f"{person.id}-{kind}-{start}-{key}.json"
     if path is not None and path.is_file():
