@@ -71,9 +71,10 @@ def test_the_command_line_names_the_protocol_the_stride_model_and_the_base() -> 
 
     default = command_line(ClinicBenchConfig(rows=("newton",)), 2)
     assert "--update pice-human" in default and "--stride-model" not in default and "--base" not in default
-    other = command_line(ClinicBenchConfig(rows=("newton",), base="adult", walking=WalkingConditions(
+    other = command_line(ClinicBenchConfig(rows=("newton",), base="adult-compass", walking=WalkingConditions(
         update_protocol="cycle", stride_model="white")), 2)
-    assert "--update cycle" in other and "--stride-model white" in other and "--base adult" in other
+    assert "--update cycle" in other and "--stride-model white" in other and "--base adult-compass" in other
+    assert ClinicBenchConfig().base == "adult"  # the footed adult is the benchmark's walker
 
 
 def test_the_newton_rows_take_the_benchmarks_newton_options() -> None:
@@ -402,14 +403,14 @@ def test_the_start_safety_box_contains_the_starts_own_varied_strides() -> None:
     assert not np.allclose(varied, mean_gait)  # the strides' spread widened the box somewhere
 
 
-def test_base_draws_the_population_on_the_footed_walker(tmp_path: Path) -> None:
+def test_base_draws_the_population_on_the_point_footed_walker(tmp_path: Path) -> None:
     out = tmp_path / "run"
     run = invoke(["bench", "clinic", "--population", "1", "--target", "nominal", "--tuners", "oracle-hold",
-                  "--max-cycles", "12", "--base", "adult", "--out", str(out), "--json"], tmp_path)
+                  "--max-cycles", "12", "--base", "adult-compass", "--out", str(out), "--json"], tmp_path)
     assert run.code == 0, run.describe()
     (case,) = json.loads((out / "cases.json").read_text())["people"]
-    assert case["drawn"]["base"] == "adult"
-    assert json.loads((out / "config.json").read_text())["benchmark"]["base"] == "adult"
+    assert case["drawn"]["base"] == "adult-compass"
+    assert json.loads((out / "config.json").read_text())["benchmark"]["base"] == "adult-compass"
 
 
 def test_the_clinic_problem_tells_its_tuners_its_safety_box() -> None:

@@ -14,7 +14,7 @@ from kneetune.experiment.clinic_bench import ClinicBenchConfig, run_clinic_bench
 from kneetune.experiment.clinic_report import rows_table
 from kneetune.experiment.clinic_session import WalkingConditions
 from kneetune.report.benchmarks_md import section_preamble, update_section
-from kneetune.subjects.population import DEFAULT_BASE
+from kneetune.subjects.population import CLINIC_BASE
 
 #: the short version: 3 held-out people, the Newton rows, 60-cycle sessions
 SHORT = ClinicBenchConfig(population=3, rows=("newton", "newton+prior"), prior_population=3,
@@ -36,7 +36,7 @@ def command_line(cfg: ClinicBenchConfig, workers: int) -> str:
         parts.append(f"--update {w.update_protocol}")
         if w.stride_model != "persistent":
             parts.append(f"--stride-model {w.stride_model}")
-    if cfg.base != DEFAULT_BASE:
+    if cfg.base != CLINIC_BASE:
         parts.append(f"--base {cfg.base}")
     if cfg.newton_average != 1:
         parts.append(f"--newton-average {cfg.newton_average}")

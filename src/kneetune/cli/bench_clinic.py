@@ -57,9 +57,9 @@ def bench_clinic_cmd(
                                                                "next, stride length following stride time; "
                                                                "white: independent draws every cycle.")]
     = "persistent",
-    base: Annotated[BaseName, typer.Option(help="The population's base walker: the point-footed adult-compass "
-                                                "(the clinic's measured default) or the footed adult.")]
-    = "adult-compass",
+    base: Annotated[BaseName, typer.Option(help="The population's base walker: the footed adult (the "
+                                                "default) or the point-footed adult-compass.")]
+    = "adult",
     newton_average: Annotated[int, typer.Option(min=1, max=20, help="The newton rows hold each impedance this "
                                                 "many updates and learn from their mean.")] = 1,
     newton_fall_memory: Annotated[float, typer.Option(min=0.0, max=1.0, help="The newton rows keep short of "

@@ -47,7 +47,7 @@ from kneetune.fileio import json_safe, read_json
 from kneetune.report.atomic import check_output_dir, write_text_atomic
 from kneetune.report.provenance import provenance_record
 from kneetune.runguard import hold, refuse_if_held
-from kneetune.subjects.population import BASE_PRESETS, DEFAULT_BASE, DEFAULT_SEEDS
+from kneetune.subjects.population import BASE_PRESETS, CLINIC_BASE, DEFAULT_SEEDS
 from kneetune.tuners import registry
 from kneetune.tuners.newton import NewtonConfig
 
@@ -106,7 +106,7 @@ class ClinicBenchConfig:
     backend: str = "mujoco"
     prior_population: int = 20
     """People of the training split the newton+prior row's prior is learnt from."""
-    base: str = DEFAULT_BASE
+    base: str = CLINIC_BASE
     """The population's base walker (:data:`kneetune.subjects.population.BASE_PRESETS`)."""
     newton_average: int = 1
     """The newton and newton+prior rows' ``average_cycles`` (:class:`~kneetune.tuners.newton.NewtonConfig`)."""

@@ -79,10 +79,14 @@ from kneetune.validate import check_integer, check_number
 SPLITS: tuple[str, ...] = ("train", "test")
 #: fixed default seeds of the two splits (different: no person is in both)
 DEFAULT_SEEDS: dict[str, int] = {"train": 20_260_101, "test": 20_260_202}
-#: base walkers a population can be drawn on: the point-footed ``adult-compass`` (the clinic's
-#: default) and the footed ``adult`` (the default adult elsewhere: docs/simulation.md)
+#: base walkers a population can be drawn on: the point-footed ``adult-compass`` and the footed
+#: ``adult`` (the default adult: docs/simulation.md)
 BASE_PRESETS: tuple[str, ...] = ("adult-compass", "adult")
+#: a population's default base (Newton's population prior was fitted on it, and stays reproducible)
 DEFAULT_BASE = "adult-compass"
+#: the clinic benchmark's base walker: the footed adult, the human-scale walker the benchmark is
+#: measured on (docs/clinic-benchmark.md, "The footed walker as the default base")
+CLINIC_BASE = "adult"
 
 HEIGHT_MEAN_SD_M = (1.72, 0.09)
 BMI_MEAN_SD = (27.0, 4.5)
