@@ -18,9 +18,16 @@ from kneetune.hardware.direct import (
     control_config,
     direct_walker,
     leg_rate_hz,
+)
+from kneetune.hardware.plant import (
+    MODE_IMPEDANCE,
+    REG_B_UNITS,
+    REG_K_UNITS,
+    REG_MODE,
+    REG_POS_COUNTS,
+    VirtualPlant,
     physics_ticks_per_tick,
 )
-from kneetune.hardware.plant import MODE_IMPEDANCE, REG_B_UNITS, REG_K_UNITS, REG_MODE, REG_POS_COUNTS, VirtualPlant
 from kneetune.sim.registry import make_physics
 from kneetune.subjects import make_subject
 

@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from kneetune.experiment.config import ExperimentConfig
-from kneetune.hardware.direct import LegSettings, physics_ticks_per_tick
+from kneetune.hardware.direct import LegSettings
 from kneetune.hardware.fault_bench import DEFAULT_LEG_SUBJECTS, leg_section_name
+from kneetune.hardware.plant import physics_ticks_per_tick
 from kneetune.hardware.run import RunOptions, run_virtual_leg
 from kneetune.hardware.session import periods_over, start_virtual, timing, trips
 from kneetune.hardware.shm import COL

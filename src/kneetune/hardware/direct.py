@@ -22,7 +22,7 @@ from kneetune.hardware.control import ControlConfig, ControlLoop
 from kneetune.hardware.dephy import DephyUnits
 from kneetune.hardware.io import PlantIO
 from kneetune.hardware.limits import CommandLimits
-from kneetune.hardware.plant import FaultSpec, VirtualPlant, new_registers
+from kneetune.hardware.plant import MIN_LEG_RATE_HZ, FaultSpec, VirtualPlant, new_registers, physics_ticks_per_tick
 from kneetune.hardware.shm import S_STOP_REQUEST, Mailbox, Ring, Status
 from kneetune.hardware.stance import FlexionFirst
 from kneetune.hardware.supervisor import SupervisorConfig
@@ -91,7 +91,7 @@ def watchdog_deadline_s(rate_hz: float, settings: LegSettings | None = None) -> 
 #: the control rates a leg may run at [Hz]: a powered prosthesis' controller runs at 0.1-1 kHz (the
 #: Open-Source Leg's SDK 3.5.0 example loop ``robots/osl.py`` at 200 Hz, its Dephy actuator streams at
 #: 500 Hz by default, and its SoftRealtimeLoop held 997 Hz at 1 kHz: shared/reference/simulation-notes.md)
-LEG_RATE_RANGE_HZ = (100.0, 1000.0)
+LEG_RATE_RANGE_HZ = (MIN_LEG_RATE_HZ, 1000.0)
 #: the leg's default control rate: what a controller on a host that is not real-time holds with its
 #: watchdog (2.5 periods = 8.3 ms; docs/hardware.md "The footed adult"); a walker whose own rate is
 #: not a multiple of it runs the leg at its own rate
@@ -102,25 +102,15 @@ def leg_rate_hz(subject: Subject, settings: LegSettings | None = None) -> float:
     """The leg's control rate for ``subject`` (``settings.rate_hz`` or the default), checked to divide the
     walker's control rate (its physics tick: the person's FSMs, the intact knee and ankles) into a whole
     number of physics ticks per control tick (:func:`physics_ticks_per_tick`)."""
-    rate = settings.rate_hz if settings is not None and settings.rate_hz is not None else None
-    own = subject.control_rate_hz
+    rate = settings.rate_hz if settings is not None else None
     if rate is None:
-        n = own / DEFAULT_LEG_RATE_HZ
-        return DEFAULT_LEG_RATE_HZ if abs(n - round(n)) < 1e-9 and round(n) >= 1 else own
+        try:
+            physics_ticks_per_tick(subject, DEFAULT_LEG_RATE_HZ)
+        except ValueError:
+            return subject.control_rate_hz
+        return DEFAULT_LEG_RATE_HZ
     physics_ticks_per_tick(subject, rate)
     return float(rate)
-
-
-def physics_ticks_per_tick(subject: Subject, rate_hz: float) -> int:
-    """Physics ticks of ``subject`` (at its ``control_rate_hz``) per leg control tick at ``rate_hz``."""
-    own = subject.control_rate_hz
-    n = own / rate_hz
-    if n < 1 - 1e-9 or abs(n - round(n)) > 1e-9:
-        whole = ", ".join(f"{own / k:g}" for k in range(1, 11) if LEG_RATE_RANGE_HZ[0] <= own / k
-                          and abs(own / k - round(own / k)) < 1e-9)
-        raise ValueError(f"leg rate_hz = {rate_hz:g} must divide {subject.name}'s control rate of {own:g} Hz into "
-                         f"whole physics ticks: one of {whole} Hz")
-    return int(round(n))
 
 
 #: the virtual leg's torque limit per kg of body mass (2 N m/kg: 140 N m at 70 kg, the Open-Source

@@ -104,6 +104,24 @@ def new_registers() -> NDArray[np.float64]:
     return np.zeros(REG_N, dtype=np.float64)
 
 
+
+#: the least control rate a leg runs at [Hz] (the allowed rates an error names start here)
+MIN_LEG_RATE_HZ = 100.0
+
+
+def physics_ticks_per_tick(subject: Subject, rate_hz: float) -> int:
+    """Walker ticks of ``subject`` (at its ``control_rate_hz``) per leg control tick at ``rate_hz``;
+    ValueError naming the allowed rates unless it is a whole number of at least one."""
+    own = subject.control_rate_hz
+    n = own / rate_hz
+    if not math.isfinite(n) or n < 1 - 1e-9 or abs(n - round(n)) > 1e-9:
+        whole = ", ".join(f"{own / k:g}" for k in range(1, 11) if MIN_LEG_RATE_HZ <= own / k
+                          and abs(own / k - round(own / k)) < 1e-9)
+        raise ValueError(f"leg rate_hz = {rate_hz:g} must divide {subject.name}'s control rate of {own:g} Hz into "
+                         f"whole physics ticks: one of {whole} Hz")
+    return int(round(n))
+
+
 class VirtualPlant:
     """The walker, the intact knee and the actpack; see the module docstring."""
 
@@ -123,9 +141,7 @@ class VirtualPlant:
         if registers.shape != (REG_N,):
             raise ValueError(f"device registers must have shape ({REG_N},), got {registers.shape}")
         own = subject.control_rate_hz
-        n = 1.0 if rate_hz is None else own / rate_hz
-        if not (math.isfinite(n) and n >= 1 - 1e-9 and abs(n - round(n)) < 1e-9):
-            raise ValueError(f"leg rate_hz = {rate_hz} must divide the walker's rate of {own:g} Hz")
+        n = 1 if rate_hz is None else physics_ticks_per_tick(subject, rate_hz)
         self.subject = subject
         self.physics = physics
         self.registers = registers
@@ -133,7 +149,7 @@ class VirtualPlant:
         self.torque_limit_nm = torque_limit_nm
         self.fault = fault
         self.variation = variation
-        self.ticks_per_tick = int(round(n))  #: walker ticks per control tick
+        self.ticks_per_tick = n  #: walker ticks per control tick
         self.rate_hz = own / self.ticks_per_tick  #: the leg's control rate
         self._dt = 1.0 / own  #: the walker's tick
         self._fall_height = subject.fall_height_m
