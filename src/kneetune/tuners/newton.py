@@ -116,6 +116,7 @@ from numpy.typing import NDArray
 from kneetune.task.observation import N_ACTION, N_PHASES, N_STATE
 from kneetune.tuners.boxqp import box_qp
 from kneetune.tuners.registry import BuildContext, TunerSpec
+from kneetune.validate import check_flag
 
 if TYPE_CHECKING:
     from kneetune.tuners.base import Tuner
@@ -182,12 +183,12 @@ class NewtonConfig:
     hold: bool = True
     """Hold (no dither, no step within the deadband) while every phase is inside its tolerance."""
     hold_deadband: float = 0.5
+    """While holding, step only if a state estimate is beyond this fraction of its tolerance."""
     hold_on_estimate: bool = False
     """Hold also while the model's estimate of the state is inside the tolerance in every phase,
     not only while the measurement is: near the target a noisy measurement outside the tolerance
     (at the oracle's impedance a 4-cycle mean of the clinic is all inside for about 65 % of the
     updates) otherwise brings the dither back and walks the tuner off the target."""
-    """While holding, step only if a state estimate is beyond this fraction of its tolerance."""
     filter: bool = True
     """Estimate the noise-free state with the model (Kalman filter); off: use the measurement."""
     gate: float = 3.0
@@ -252,12 +253,9 @@ class NewtonConfig:
         _check_range("safety_sigmas", self.safety_sigmas, 0.0, 10.0)
         if not (math.isfinite(self.fall_memory) and (self.fall_memory == 0 or 0.05 <= self.fall_memory <= 1.0)):
             raise ValueError(f"newton fall_memory = {self.fall_memory} must be 0 (off) or in [0.05, 1]")
-        if not isinstance(self.hold_on_estimate, bool):
-            raise ValueError(f"newton hold_on_estimate = {self.hold_on_estimate!r} must be true or false")
-        if not isinstance(self.trust_region, bool):
-            raise ValueError(f"newton trust_region = {self.trust_region!r} must be true or false")
-        if not isinstance(self.full_boundary_step, bool):
-            raise ValueError(f"newton full_boundary_step = {self.full_boundary_step!r} must be true or false")
+        check_flag("newton hold_on_estimate", self.hold_on_estimate)
+        check_flag("newton trust_region", self.trust_region)
+        check_flag("newton full_boundary_step", self.full_boundary_step)
         _check_range("gate", self.gate, 0.5, 100.0)
         if not (math.isfinite(self.level_jump_gate) and (self.level_jump_gate == 0 or
                                                          1.0 <= self.level_jump_gate <= 100.0)):
@@ -579,9 +577,9 @@ class NewtonTuner:
         #: falls remembered (fall_memory): per fall, the unit direction from the initial impedance and
         #: the largest offset allowed along it
         self.fall_dirs: list[Array] = []
+        self.fall_limits: list[float] = []
         self.radius = 1.0  #: the step bound [maximum steps] (trust_region)
         self.tr_pred: Array | None = None  #: the model's prediction of the next measured state
-        self.fall_limits: list[float] = []
 
     # -- Tuner protocol ------------------------------------------------------
     def act(self, states: Array, rng: np.random.Generator) -> Array:
@@ -729,7 +727,6 @@ class NewtonTuner:
             self.shortened += 1
         self.step_scales.append(0.0)
         return np.zeros(N_U)
-
 
     def _remember_fall(self, s_fall: Array) -> None:
         """A fall at offset ``s_fall``: from now on stay within ``fall_memory`` of its distance
