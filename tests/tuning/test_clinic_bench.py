@@ -232,7 +232,10 @@ def test_a_fall_is_counted_and_the_walk_restarts_from_standing_at_the_initial_im
     start = Impedance.from_array(np.vstack([nominal[:2], hi[2:]]))
     cycles, problem = _nominal_problem(subject)
     case = SessionCase("p0", subject, start, problem, np.asarray(cycles[-1].prosthetic.profile_rad), None)
-    conditions = WalkingConditions(noise="none", stride_variability=False, max_cycles=12, update_protocol="cycle")
+    # the start is outside its own safety box here: without the walk restarting on each full safety
+    # reset (tested on its own below) the person walks on into the fall
+    conditions = WalkingConditions(noise="none", stride_variability=False, max_cycles=12, update_protocol="cycle",
+                                   restart_on_full_reset=False)
     made: list[object] = []
 
     def factory(subj: object, **kw: object) -> object:
@@ -450,24 +453,26 @@ class _CountingWalker:
         return self.result
 
 
-def test_a_full_reset_to_the_initial_impedance_restarts_the_walk_from_standing() -> None:
+def test_a_safety_reset_of_all_four_phases_restarts_the_walk_from_standing() -> None:
     from kneetune.experiment.clinic_session import ClinicWalker
 
     subject = make_subject("adult-compass", mass_kg=70.0, height_m=1.75)
     start = subject.nominal_impedance
-    other = Impedance.from_array(start.to_array() * 1.02)
     real = make_continuous_simulator("mujoco", subject)
     one = real.walk(start, cycles=1)
     real.close()
     inner = _CountingWalker(subject, one)
-    sim = ClinicWalker(inner, None, np.random.default_rng(0), restart_impedance=start)  # type: ignore[arg-type]
-    for imp in (start, start, other, other, start, start):
-        sim.walk(imp)
-    # the first walk starts from standing; walking the start again after another impedance (the
-    # session's full reset) restarts; holding the start does not
-    assert inner.from_standing == [True, False, False, False, True, False] and sim.restarts == 1
+    sim = ClinicWalker(inner, None, np.random.default_rng(0), restart_on_full_reset=True)  # type: ignore[arg-type]
+    heard = {1: [True, True, True, True], 3: [False, True, False, False]}
+    for k in range(5):
+        sim.walk(start)
+        if k in heard:
+            sim.notify_safety_reset(np.array(heard[k]))
+    # the first walk starts from standing; the walk after a full reset restarts; a partial one does not
+    assert inner.from_standing == [True, False, True, False, False] and sim.restarts == 1
     inner2 = _CountingWalker(subject, one)
     sim2 = ClinicWalker(inner2, None, np.random.default_rng(0))  # type: ignore[arg-type]
-    for imp in (start, other, start):
-        sim2.walk(imp)
-    assert inner2.from_standing == [True, False, False] and sim2.restarts == 0  # without the rule: never
+    sim2.walk(start)
+    sim2.notify_safety_reset(np.ones(4, dtype=bool))
+    sim2.walk(start)
+    assert inner2.from_standing == [True, False] and sim2.restarts == 0  # without the rule: never

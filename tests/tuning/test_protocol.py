@@ -130,6 +130,43 @@ def test_a_fall_is_a_counted_reset_of_all_phases() -> None:
     assert rec.resets >= rec.falls
 
 
+class ListeningSim(FakeSimulator):
+    """Records the safety resets the environment announces (``HearsResets``) and when they came."""
+
+    def __init__(self, **kw: float) -> None:
+        super().__init__(**kw)
+        self.heard: list[tuple[int, list[bool]]] = []
+        self.walks = 0
+
+    def walk(self, impedance: Impedance, **kw: object):  # type: ignore[no-untyped-def]
+        self.walks += 1
+        return super().walk(impedance, **kw)  # type: ignore[arg-type]
+
+    def notify_safety_reset(self, phases: np.ndarray) -> None:
+        self.heard.append((self.walks, np.asarray(phases, dtype=bool).tolist()))
+
+
+def test_the_simulator_hears_every_safety_reset_before_the_reset_impedance_is_walked() -> None:
+    sim = ListeningSim()
+    problem = TuningProblem(reachable_target(FakeSimulator()), sim.subject.impedance_range)
+    tuner = constant_tuner((0.0, 0.0, 1.0), phase=2)  # SWF's theta_e out of its box, again and again
+    rec = _trial(sim, problem, tuner, _offset(sim, {0: 0.01}), ProtocolConfig(max_cycles=60, reset_escalation=False))
+    resets = [r.tolist() for r, e in zip(rec.reset_phases, rec.event, strict=True) if e == EVENT_SAFETY]
+    assert len(resets) >= 2
+    assert [h for _, h in sim.heard] == resets == [[False, False, True, False]] * len(resets)
+    safety_updates = [i + 1 for i, e in enumerate(rec.event) if e == EVENT_SAFETY]  # 1-based walks
+    assert [w for w, _ in sim.heard] == safety_updates  # heard after the violating walk, before the next
+
+
+def test_a_fall_is_not_announced_as_a_safety_reset() -> None:
+    sim = ListeningSim(fall_peak_rad=0.1)
+    problem = TuningProblem(reachable_target(FakeSimulator()), sim.subject.impedance_range)
+    rec = _trial(sim, problem, constant_tuner((0.0, 0.0, 1.0), phase=2), sim.subject.nominal_impedance,
+                 ProtocolConfig(max_cycles=40))
+    assert rec.falls >= 1
+    assert len(sim.heard) == sum(e == EVENT_SAFETY for e in rec.event)
+
+
 def test_nothing_outside_the_admissible_range_is_walked() -> None:
     sim, problem = _setup(fall_peak_rad=10.0)
     tuner = constant_tuner((1.0, -1.0, 0.0))  # K up, B down until the range clips them

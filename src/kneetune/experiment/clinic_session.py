@@ -213,7 +213,7 @@ class ClinicWalker(WalkerView):
     def __init__(self, walker: ContinuousSimulator, stride: StrideDraw | None,
                  rng: np.random.Generator, *, speed_drift_per_100_cycles: float = 0.0,
                  base_pace: GaitVariation = NOMINAL_GAIT, stride_model: str = "persistent",
-                 restart_impedance: Impedance | None = None) -> None:
+                 restart_on_full_reset: bool = False) -> None:
         if stride_model not in STRIDE_MODELS:
             raise ValueError(f"stride model {stride_model!r} is not one of {', '.join(STRIDE_MODELS)}")
         super().__init__(walker)
@@ -226,15 +226,20 @@ class ClinicWalker(WalkerView):
         self.seconds: list[float] = []  #: per cycle walked (a fallen cycle: one hip period)
         self.update_seconds: list[float] = []  #: per walk (one update of a session)
         self.paces: list[GaitVariation] = []
-        #: walking this impedance right after another one restarts the walk from standing (the
-        #: session's initial impedance: a reset of all four phases); None: never
-        self._restart_at = None if restart_impedance is None else restart_impedance.to_vector()
-        self._last: NDArray[np.float64] | None = None
+        #: a safety reset of all four phases restarts the walk from standing at the next walk
+        self._restart_on_full_reset = restart_on_full_reset
+        self._restart_pending = False
         self.restarts = 0  #: walks restarted from standing by a full reset (falls not counted)
 
     @property
     def falls(self) -> int:
         return self._walker.falls
+
+    def notify_safety_reset(self, phases: NDArray[np.bool_]) -> None:
+        """:class:`~kneetune.sim.simulator.HearsResets`: with ``restart_on_full_reset``, a reset of
+        all four phases restarts the walk from standing before the reset impedance is walked."""
+        if self._restart_on_full_reset and bool(np.all(phases)):
+            self._restart_pending = True
 
     def pace(self) -> GaitVariation:
         """The next cycle's hip drive: the session's drift and, with variability, a fresh draw.
@@ -266,13 +271,11 @@ class ClinicWalker(WalkerView):
             raise ValueError("a clinic walker draws its own stride variation")
         out: list[WalkResult] = []
         n0 = len(self.seconds)
-        vec = impedance.to_vector()
-        if (self._restart_at is not None and self._last is not None and np.array_equal(vec, self._restart_at)
-                and not np.array_equal(self._last, self._restart_at)):
+        if self._restart_pending:
+            self._restart_pending = False
             if self._walker.state is not None:  # (after a fall the walk restarts anyway)
                 self.restarts += 1
             self._walker.restart()
-        self._last = vec
         for _ in range(cycles):
             pace = self.pace()
             self.paces.append(pace)
@@ -431,8 +434,7 @@ def run_session(cfg: ExperimentConfig, spec: TunerSpec[Any] | None, case: Sessio
                        np.random.default_rng(s_stride),
                        speed_drift_per_100_cycles=conditions.speed_drift_per_100_cycles, base_pace=case.pace,
                        stride_model=conditions.stride_model,
-                       restart_impedance=(case.oracle if spec is None else case.start)
-                       if conditions.restart_on_full_reset else None)
+                       restart_on_full_reset=conditions.restart_on_full_reset)
     case = dataclasses.replace(case, problem=dataclasses.replace(
         case.problem, bounds=conditions.bounds(case.problem.bounds)))
     start = case.start

@@ -50,6 +50,19 @@ class RendersImpedance(Protocol):
         ...
 
 
+class HearsResets(Protocol):
+    """A simulator told of the protocol's safety resets (the clinic's walker).
+
+    :class:`~kneetune.task.env.TuningEnv` calls it when an update's safety test
+    has reset phases to the reset impedance, before that impedance is walked; a
+    fall's reset is not announced (the walker restarts after a fall anyway).
+    """
+
+    def notify_safety_reset(self, phases: NDArray[np.bool_]) -> None:
+        """``phases`` (4,): the phases reset to the reset impedance."""
+        ...
+
+
 class Controller(Protocol):
     """Observation and time in, torque out (no clock, no simulator import)."""
 

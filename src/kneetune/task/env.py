@@ -262,6 +262,10 @@ class TuningEnv:
             t.impedance = Impedance.from_array(arr)
             walked_reset = True
             t.partial_reset_last = not reset.all()
+            if not fell:
+                hears = getattr(self.sim, "notify_safety_reset", None)
+                if callable(hears):  # kneetune.sim.simulator.HearsResets
+                    hears(reset.copy())
             if not budget:
                 info["truncated"] = True
                 break
