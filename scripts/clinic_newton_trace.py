@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from kneetune.experiment.clinic_bench import ClinicBenchConfig, default_cases, default_factory
+from kneetune.experiment.clinic_bench import ClinicBenchConfig, NewtonOptions, default_cases, default_factory
 from kneetune.experiment.clinic_session import WalkingConditions, run_session
 from kneetune.experiment.config import ExperimentConfig
 from kneetune.subjects.population import DEFAULT_SEEDS
@@ -141,7 +141,8 @@ def main() -> None:
     want = [p for p in args.people.split(",") if p] or [c.person_id for c in cases]
     conditions = dataclasses.replace(WalkingConditions(), update_protocol=args.update,
                                      restart_on_full_reset=not args.no_restart)
-    settings = NewtonConfig(prior_file=args.prior, **_parse_overrides(args.newton))
+    # the benchmark's own newton row (its clinic defaults: fall memory, whole boundary steps, ...)
+    settings = dataclasses.replace(NewtonOptions.of(bench).config(args.prior), **_parse_overrides(args.newton))
     seed = DEFAULT_SEEDS[args.split]
     results = []
     for case in cases:

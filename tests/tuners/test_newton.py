@@ -398,3 +398,25 @@ def test_the_trust_region_shrinks_after_a_missed_prediction_and_grows_back() -> 
     assert tuner.tr_pred is not None
     tuner.act((tuner.tr_pred * TOL.reshape(8)).reshape(4, 2), rng)  # exactly as predicted: it doubles
     assert tuner.radius == 1.0
+
+
+def test_the_ratio_trust_region_halves_when_a_promised_reduction_fails_and_doubles_when_it_comes() -> None:
+    jac, x0, _ = _fall_case()
+    tuner = _known_model_tuner(jac, ratio_trust_region=True)
+    rng = np.random.default_rng(0)
+    u = tuner.act(x0, rng)
+    assert np.max(np.abs(u)) == pytest.approx(0.7, abs=1e-3) and tuner.radius == 1.0
+    worse = 1.5 * x0
+    tuner.observe(x0, u, np.zeros(4), worse)
+    # the cost grew although the model promised a reduction: the bound halves
+    u2 = tuner.act(worse, rng)
+    assert tuner.radius == 0.5 and 0 < np.max(np.abs(u2)) <= 0.5 * 0.7 + 1e-9
+    tuner.observe(worse, u2, np.zeros(4), worse)
+    promised = tuner.model.level(tuner.s)[0]  # the model's state at the new impedance
+    tuner.act((promised * TOL.reshape(8)).reshape(4, 2), rng)  # the reduction came as promised: it doubles
+    assert tuner.radius == 1.0
+
+
+def test_the_two_trust_region_rules_are_not_combined() -> None:
+    with pytest.raises(ValueError, match="choose one"):
+        NewtonConfig(trust_region=True, ratio_trust_region=True)

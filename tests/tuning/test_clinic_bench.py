@@ -81,18 +81,20 @@ def test_the_newton_rows_take_the_benchmarks_newton_options() -> None:
     from kneetune.bench.clinic import command_line
     from kneetune.experiment.clinic_bench import NewtonOptions, row_settings
 
-    cfg = ClinicBenchConfig(rows=("newton",), newton_fall_memory=0.6, newton_full_step=False)
+    cfg = ClinicBenchConfig(rows=("newton",), newton_fall_memory=0.6, newton_full_step=False, newton_caution=0.45)
     opts = NewtonOptions.of(cfg)
     for row, prior in (("newton", None), ("newton+prior", "p.json")):
         _, settings = row_settings(row, prior, opts)
-        assert settings.fall_memory == 0.6 and settings.full_boundary_step is False
+        assert settings.fall_memory == 0.6 and settings.full_boundary_step is False and settings.caution == 0.45
         assert settings.prior_file == prior
     line = command_line(cfg, 2)
-    assert "--newton-fall-memory 0.6" in line
+    assert "--newton-fall-memory 0.6" in line and "--newton-caution 0.45" in line
     default = ClinicBenchConfig()
     assert "--newton-fall-memory" not in command_line(default, 2) and "newton-full-step" not in command_line(default, 2)
     with pytest.raises(ValueError, match="--newton-fall-memory"):
         ClinicBenchConfig(newton_fall_memory=1.5)
+    with pytest.raises(ValueError, match=r"--newton-caution inf must be in \[0, 100\]"):
+        ClinicBenchConfig(newton_caution=math.inf)
 
 
 def test_every_registered_tuner_is_a_row_and_the_oracle_is_not() -> None:

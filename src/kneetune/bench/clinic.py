@@ -49,6 +49,8 @@ def command_line(cfg: ClinicBenchConfig, workers: int) -> str:
         parts.append("--newton-hold-on-estimate" if cfg.newton_hold_on_estimate else "--no-newton-hold-on-estimate")
     if cfg.newton_level_jump_gate != default.newton_level_jump_gate:
         parts.append(f"--newton-level-jump-gate {cfg.newton_level_jump_gate:g}")
+    if cfg.newton_caution != default.newton_caution:
+        parts.append(f"--newton-caution {cfg.newton_caution:g}")
     if cfg.conditions == "clinic" and not w.restart_on_full_reset:
         parts.append("--no-restart-on-reset")
     if "newton+prior" in cfg.resolved_rows():

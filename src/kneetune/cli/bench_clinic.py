@@ -75,6 +75,8 @@ def bench_clinic_cmd(
     newton_level_jump_gate: Annotated[float, typer.Option(min=0.0, max=100.0, help="The newton rows take an "
                                                           "innovation beyond this many sd as a jump of the "
                                                           "level (0: off).")] = 3.0,
+    newton_caution: Annotated[float, typer.Option(min=0.0, max=100.0, help="The newton rows' weight of their "
+                                                  "model's uncertainty in a step's expected cost.")] = 1.0,
     restart_on_reset: Annotated[bool | None, typer.Option(help="A safety reset of all four phases restarts the "
                                                           "walk from standing, as a fall does. Default: on.",
                                                           show_default=False)] = None,
@@ -104,6 +106,7 @@ def bench_clinic_cmd(
                                 rows=parse_rows(tuners), conditions=conditions, walking=walk, backend=backend,
                                 prior_population=prior_population, base=base, newton_average=newton_average,
                                 newton_fall_memory=newton_fall_memory, newton_level_jump_gate=newton_level_jump_gate,
+                                newton_caution=newton_caution,
                                 **{k: v for k, v in (("newton_full_step", newton_full_step),
                                                      ("newton_hold_on_estimate", newton_hold_on_estimate))
                                    if v is not None})

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -119,6 +120,8 @@ class ClinicBenchConfig:
     """The newton rows' ``hold_on_estimate``."""
     newton_level_jump_gate: float = 3.0
     """The newton rows' ``level_jump_gate`` (0: off)."""
+    newton_caution: float = 1.0
+    """The newton rows' ``caution``: the weight of the model's uncertainty in the step's expected cost."""
 
     def __post_init__(self) -> None:
         n = self.population
@@ -145,6 +148,9 @@ class ClinicBenchConfig:
         jg = self.newton_level_jump_gate
         if isinstance(jg, bool) or not isinstance(jg, (int, float)) or not (jg == 0 or 1.0 <= jg <= 100.0):
             raise ValueError(f"--newton-level-jump-gate {jg!r} must be 0 (off) or in [1, 100]")
+        ca = self.newton_caution
+        if isinstance(ca, bool) or not isinstance(ca, (int, float)) or not (math.isfinite(ca) and 0 <= ca <= 100):
+            raise ValueError(f"--newton-caution {ca!r} must be in [0, 100]")
         if self.base not in BASE_PRESETS:
             raise ValueError(f"--base {self.base!r} is not one of {', '.join(BASE_PRESETS)}")
         if self.seed is not None and (isinstance(self.seed, bool) or not 0 <= self.seed < 2**32):
@@ -184,16 +190,19 @@ class NewtonOptions:
     full_boundary_step: bool = False
     hold_on_estimate: bool = False
     level_jump_gate: float = 0.0
+    caution: float = NewtonConfig.caution
 
     @staticmethod
     def of(cfg: ClinicBenchConfig) -> NewtonOptions:
         return NewtonOptions(cfg.newton_average, float(cfg.newton_fall_memory), cfg.newton_full_step,
-                             cfg.newton_hold_on_estimate, float(cfg.newton_level_jump_gate))
+                             cfg.newton_hold_on_estimate, float(cfg.newton_level_jump_gate),
+                             float(cfg.newton_caution))
 
     def config(self, prior_file: str | None = None) -> NewtonConfig:
         return NewtonConfig(prior_file=prior_file, average_cycles=self.average_cycles,
                             fall_memory=self.fall_memory, full_boundary_step=self.full_boundary_step,
-                            hold_on_estimate=self.hold_on_estimate, level_jump_gate=self.level_jump_gate)
+                            hold_on_estimate=self.hold_on_estimate, level_jump_gate=self.level_jump_gate,
+                            caution=self.caution)
 
 
 @dataclass(frozen=True)

@@ -219,6 +219,12 @@ class NewtonConfig:
     of the action bound) when the measured state missed the prediction by more than 2 tolerances
     in some component, double it (up to the bound) when it came within 1 (module docstring,
     "Boundary steps"); False: the bound is always the action bound."""
+    ratio_trust_region: bool = False
+    """Adapt the step bound to how much of the cost reduction the model promised the last step
+    delivered (Levenberg-Marquardt's rule): with ``rho = (J_before - J_now) / (J_before -
+    J_predicted)``, ``J = |z|^2`` on the state estimate, halve the bound (down to 1/8 of the action
+    bound) when ``rho < 0.25``, double it (up to the bound) when ``rho > 0.75`` (module docstring,
+    "Boundary steps"); False: as ``trust_region`` says."""
     full_boundary_step: bool = False
     """Take a step bounded by the trust region whole: the QP is solved over ``|u_i| <= 1 / gain``
     and then scaled by ``gain``, so ``gain`` damps the Newton step but a step that the action bound
@@ -255,6 +261,10 @@ class NewtonConfig:
             raise ValueError(f"newton fall_memory = {self.fall_memory} must be 0 (off) or in [0.05, 1]")
         check_flag("newton hold_on_estimate", self.hold_on_estimate)
         check_flag("newton trust_region", self.trust_region)
+        check_flag("newton ratio_trust_region", self.ratio_trust_region)
+        if self.trust_region and self.ratio_trust_region:
+            raise ValueError("newton trust_region and ratio_trust_region are two rules for one step bound: "
+                             "choose one")
         check_flag("newton full_boundary_step", self.full_boundary_step)
         _check_range("gate", self.gate, 0.5, 100.0)
         if not (math.isfinite(self.level_jump_gate) and (self.level_jump_gate == 0 or
@@ -580,6 +590,8 @@ class NewtonTuner:
         self.fall_limits: list[float] = []
         self.radius = 1.0  #: the step bound [maximum steps] (trust_region)
         self.tr_pred: Array | None = None  #: the model's prediction of the next measured state
+        #: ratio_trust_region: the last step's (cost before, cost the model predicted after)
+        self.tr_costs: tuple[float, float] | None = None
 
     # -- Tuner protocol ------------------------------------------------------
     def act(self, states: Array, rng: np.random.Generator) -> Array:
@@ -607,6 +619,15 @@ class NewtonTuner:
             zh = self.model.level(self.s)[0]
         else:
             zh = self._estimate(z)
+        if c.ratio_trust_region and self.tr_costs is not None:
+            before, promised = self.tr_costs
+            if before - promised > 1e-9:
+                rho = (before - float(zh @ zh)) / (before - promised)
+                if rho < 0.25:
+                    self.radius = max(self.radius * 0.5, 0.125)
+                elif rho > 0.75:
+                    self.radius = min(self.radius * 2.0, 1.0)
+        self.tr_costs = None
         inside = np.all(np.abs(z.reshape(N_PHASES, N_STATE)) <= 1.0, axis=1)
         holding = c.hold and (bool(inside.all()) or (c.hold_on_estimate and bool(np.all(np.abs(zh) <= 1.0))))
         if holding and bool(np.all(np.abs(zh) <= c.hold_deadband)):
@@ -624,6 +645,9 @@ class NewtonTuner:
         self.last_u = u.copy()
         if c.trust_region:
             self.tr_pred = zh + self.model.jacobian() @ u
+        if c.ratio_trust_region:
+            zp = zh + self.model.jacobian() @ u
+            self.tr_costs = (float(zh @ zh), float(zp @ zp))
         return u.reshape(N_PHASES, N_ACTION)
 
     def observe(self, states: Array, actions: Array, costs: Array, next_states: Array) -> None:
@@ -653,6 +677,7 @@ class NewtonTuner:
         self.s[mask] = 0.0  # those phases are back at the initial impedance
         self.restart = True  # the impedance jumped back: the state estimate starts again
         self.tr_pred = None
+        self.tr_costs = None
         self.averaging = []  # the held measurements were of the impedance before the reset
 
     def stats(self) -> dict[str, Any]:
@@ -663,7 +688,7 @@ class NewtonTuner:
             "shortened_steps": self.shortened,
             "filter_restarts": self.filter_restarts,
             "step_scales": list(self.step_scales),
-            **({"radius": self.radius} if self.config.trust_region else {}),
+            **({"radius": self.radius} if self.config.trust_region or self.config.ratio_trust_region else {}),
             **({"falls_remembered": len(self.fall_dirs)} if self.config.fall_memory else {}),
             "noise_sd_tol": [float(v) for v in np.sqrt(self.model.sigma2)],
             "prior": self.has_prior,
