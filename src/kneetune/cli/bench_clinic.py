@@ -64,19 +64,19 @@ def bench_clinic_cmd(
                                                 "many updates and learn from their mean.")] = 1,
     newton_fall_memory: Annotated[float, typer.Option(min=0.0, max=1.0, help="The newton rows keep short of "
                                                       "where they fell, at this fraction of the fall's "
-                                                      "distance (0: off).")] = 0.8,
+                                                      "distance (0: off).")] = 0.0,
     newton_full_step: Annotated[bool | None, typer.Option(help="The newton rows take a step clipped by the "
                                                           "action bound whole (the gain damps interior "
-                                                          "steps only). Default: on.", show_default=False)]
+                                                          "steps only). Default: off.", show_default=False)]
     = None,
     newton_hold_on_estimate: Annotated[bool | None, typer.Option(help="The newton rows also hold while their "
                                                                  "model's estimate is inside the tolerance. "
-                                                                 "Default: on.", show_default=False)] = None,
+                                                                 "Default: off.", show_default=False)] = None,
     newton_level_jump_gate: Annotated[float, typer.Option(min=0.0, max=100.0, help="The newton rows take an "
                                                           "innovation beyond this many sd as a jump of the "
-                                                          "level (0: off).")] = 3.0,
+                                                          "level (0: off).")] = 0.0,
     newton_caution: Annotated[float, typer.Option(min=0.0, max=100.0, help="The newton rows' weight of their "
-                                                  "model's uncertainty in a step's expected cost.")] = 1.0,
+                                                  "model's uncertainty in a step's expected cost.")] = 0.3,
     restart_on_reset: Annotated[bool | None, typer.Option(help="A safety reset of all four phases restarts the "
                                                           "walk from standing, as a fall does. Default: on.",
                                                           show_default=False)] = None,

@@ -111,16 +111,17 @@ class ClinicBenchConfig:
     """The population's base walker (:data:`kneetune.subjects.population.BASE_PRESETS`)."""
     newton_average: int = 1
     """The newton and newton+prior rows' ``average_cycles`` (:class:`~kneetune.tuners.newton.NewtonConfig`)."""
-    newton_fall_memory: float = 0.8
-    """The newton rows' ``fall_memory`` (0: off).  The four newton defaults here were chosen on the
-    training split (docs/clinic-benchmark.md, "Fifth version"), never on the test split."""
-    newton_full_step: bool = True
+    newton_fall_memory: float = 0.0
+    """The newton rows' ``fall_memory`` (0: off).  The five newton defaults here were chosen on the
+    training split (docs/clinic-benchmark.md, "Seventh version": 40 people, each variant walked
+    with replicate exploration streams), never on the test split."""
+    newton_full_step: bool = False
     """The newton rows' ``full_boundary_step``."""
-    newton_hold_on_estimate: bool = True
+    newton_hold_on_estimate: bool = False
     """The newton rows' ``hold_on_estimate``."""
-    newton_level_jump_gate: float = 3.0
+    newton_level_jump_gate: float = 0.0
     """The newton rows' ``level_jump_gate`` (0: off)."""
-    newton_caution: float = 1.0
+    newton_caution: float = 0.3
     """The newton rows' ``caution``: the weight of the model's uncertainty in the step's expected cost."""
 
     def __post_init__(self) -> None:
