@@ -88,7 +88,10 @@ one reaches the bound.  With ``trust_region`` the bound itself adapts to the mod
 prediction (halved, to 1/8 at least, after a miss by more than 2 tolerances; doubled, to 1 at
 most, after one within 1): the features are not smooth everywhere (the STE/SWF boundary jumps
 between two near-equal minima, the STE peak saturates), and a linear model steps on past such a
-jump.
+jump.  ``ratio_trust_region`` adapts it by Levenberg-Marquardt's rule instead: by the share of the
+cost reduction the model promised that the step delivered.  Neither is on in the clinic benchmark:
+on its training people both held success for as many or fewer (docs/clinic-benchmark.md, "Seventh
+version").
 
 **Hold on the estimate** (``hold_on_estimate``).  The hold rule is entered when the measurement is
 inside; under the clinic's noise a 4-cycle mean at the right impedance is all inside for about 65 %
