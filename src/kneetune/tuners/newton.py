@@ -592,9 +592,10 @@ class NewtonTuner:
         self.fall_dirs: list[Array] = []
         self.fall_limits: list[float] = []
         self.radius = 1.0  #: the step bound [maximum steps] (trust_region)
-        self.tr_pred: Array | None = None  #: the model's prediction of the next measured state
-        #: ratio_trust_region: the last step's (cost before, cost the model predicted after)
-        self.tr_costs: tuple[float, float] | None = None
+        #: a trust-region rule: the model's prediction of the next measured state, and the cost
+        #: ``|z|^2`` of the estimate the step was taken from
+        self.tr_pred: Array | None = None
+        self.tr_cost_before = 0.0
 
     # -- Tuner protocol ------------------------------------------------------
     def act(self, states: Array, rng: np.random.Generator) -> Array:
@@ -610,27 +611,20 @@ class NewtonTuner:
                 return np.zeros((N_PHASES, N_ACTION))  # hold: the same impedance, one more measurement
             z = np.mean(self.averaging, axis=0)
             self.averaging = []
-        if c.trust_region and self.tr_pred is not None:
-            miss = float(np.max(np.abs(z - self.tr_pred)))
-            if miss > 2.0:
-                self.radius = max(self.radius * 0.5, 0.125)
-            elif miss < 1.0:
-                self.radius = min(self.radius * 2.0, 1.0)
-        self.tr_pred = None
+        pred, self.tr_pred = self.tr_pred, None
+        if c.trust_region and pred is not None:
+            miss = float(np.max(np.abs(z - pred)))
+            self._resize_radius(shrink=miss > 2.0, grow=miss < 1.0)
         if self.level:
             self.model.update(np.concatenate(([1.0], self.s)), z)
             zh = self.model.level(self.s)[0]
         else:
             zh = self._estimate(z)
-        if c.ratio_trust_region and self.tr_costs is not None:
-            before, promised = self.tr_costs
+        if c.ratio_trust_region and pred is not None:
+            before, promised = self.tr_cost_before, float(pred @ pred)
             if before - promised > 1e-9:
                 rho = (before - float(zh @ zh)) / (before - promised)
-                if rho < 0.25:
-                    self.radius = max(self.radius * 0.5, 0.125)
-                elif rho > 0.75:
-                    self.radius = min(self.radius * 2.0, 1.0)
-        self.tr_costs = None
+                self._resize_radius(shrink=rho < 0.25, grow=rho > 0.75)
         inside = np.all(np.abs(z.reshape(N_PHASES, N_STATE)) <= 1.0, axis=1)
         holding = c.hold and (bool(inside.all()) or (c.hold_on_estimate and bool(np.all(np.abs(zh) <= 1.0))))
         if holding and bool(np.all(np.abs(zh) <= c.hold_deadband)):
@@ -646,11 +640,9 @@ class NewtonTuner:
         u = self._avoid_falls(u)
         self.steps += 1
         self.last_u = u.copy()
-        if c.trust_region:
+        if c.trust_region or c.ratio_trust_region:
             self.tr_pred = zh + self.model.jacobian() @ u
-        if c.ratio_trust_region:
-            zp = zh + self.model.jacobian() @ u
-            self.tr_costs = (float(zh @ zh), float(zp @ zp))
+            self.tr_cost_before = float(zh @ zh)
         return u.reshape(N_PHASES, N_ACTION)
 
     def observe(self, states: Array, actions: Array, costs: Array, next_states: Array) -> None:
@@ -680,7 +672,6 @@ class NewtonTuner:
         self.s[mask] = 0.0  # those phases are back at the initial impedance
         self.restart = True  # the impedance jumped back: the state estimate starts again
         self.tr_pred = None
-        self.tr_costs = None
         self.averaging = []  # the held measurements were of the impedance before the reset
 
     def stats(self) -> dict[str, Any]:
@@ -755,6 +746,14 @@ class NewtonTuner:
             self.shortened += 1
         self.step_scales.append(0.0)
         return np.zeros(N_U)
+
+    def _resize_radius(self, *, shrink: bool, grow: bool) -> None:
+        """A trust-region rule's verdict on the last step: halve the step bound (to 1/8 of the
+        action bound at least) or double it (to the action bound at most)."""
+        if shrink:
+            self.radius = max(self.radius * 0.5, 0.125)
+        elif grow:
+            self.radius = min(self.radius * 2.0, 1.0)
 
     def _remember_fall(self, s_fall: Array) -> None:
         """A fall at offset ``s_fall``: from now on stay within ``fall_memory`` of its distance
