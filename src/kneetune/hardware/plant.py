@@ -104,7 +104,6 @@ def new_registers() -> NDArray[np.float64]:
     return np.zeros(REG_N, dtype=np.float64)
 
 
-
 #: the least control rate a leg runs at [Hz] (the allowed rates an error names start here)
 MIN_LEG_RATE_HZ = 100.0
 
