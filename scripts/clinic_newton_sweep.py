@@ -24,6 +24,7 @@ import argparse
 import dataclasses
 import json
 import time
+from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -52,9 +53,10 @@ def _value(cls: type, key: str, text: str) -> Any:
     return None if text.lower() == "none" else text
 
 
-def _overrides(cls: type, text: str) -> dict[str, Any]:
+def field_overrides(cls: type, items: Iterable[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` items as ``cls``'s fields, each value of its field's type (``none``: None)."""
     out: dict[str, Any] = {}
-    for item in filter(None, text.split(",")):
+    for item in filter(None, items):
         k, v = item.split("=", 1)
         out[k] = _value(cls, k, v)
     return out
@@ -84,7 +86,8 @@ def main() -> None:
     args = ap.parse_args()
     bench = ClinicBenchConfig(population=args.population, split=args.split)
     cases, _ = default_cases(bench, args.split, args.population, Path(args.cache))
-    conditions = dataclasses.replace(WalkingConditions(), **_overrides(WalkingConditions, args.conditions))
+    conditions = dataclasses.replace(WalkingConditions(),
+                                     **field_overrides(WalkingConditions, args.conditions.split(",")))
     base = NewtonOptions.of(bench).config(args.prior)
     row = "newton+prior" if args.prior else "newton"
     seed = DEFAULT_SEEDS[args.split]
@@ -93,7 +96,7 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
         for spec in variants:
             name, _, text = spec.partition(":")
-            settings = dataclasses.replace(base, **_overrides(NewtonConfig, text))
+            settings = dataclasses.replace(base, **field_overrides(NewtonConfig, text.split(",")))
             t0 = time.perf_counter()
             tag = name.partition("@")[2]
             walked = f"{row}@{tag}" if tag else row

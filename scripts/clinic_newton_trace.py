@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from clinic_newton_sweep import field_overrides  # scripts/: the same KEY=VALUE parser
 
 from kneetune.experiment.clinic_bench import ClinicBenchConfig, NewtonOptions, default_cases, default_factory
 from kneetune.experiment.clinic_session import WalkingConditions, run_session
@@ -32,17 +33,6 @@ from kneetune.experiment.config import ExperimentConfig
 from kneetune.subjects.population import DEFAULT_SEEDS
 from kneetune.tuners import registry
 from kneetune.tuners.newton import NewtonConfig
-
-
-def _parse_overrides(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for it in items:
-        k, v = it.split("=", 1)
-        field = {f.name: f for f in dataclasses.fields(NewtonConfig)}[k]
-        kind = str(field.type)
-        out[k] = (v.lower() in ("1", "true", "yes")) if kind == "bool" else int(v) if kind == "int" else \
-            float(v) if kind == "float" else v
-    return out
 
 
 def trace_session(case: Any, row: str, settings: NewtonConfig, conditions: WalkingConditions,
@@ -142,7 +132,8 @@ def main() -> None:
     conditions = dataclasses.replace(WalkingConditions(), update_protocol=args.update,
                                      restart_on_full_reset=not args.no_restart)
     # the benchmark's own newton row (its clinic defaults: fall memory, whole boundary steps, ...)
-    settings = dataclasses.replace(NewtonOptions.of(bench).config(args.prior), **_parse_overrides(args.newton))
+    settings = dataclasses.replace(NewtonOptions.of(bench).config(args.prior),
+                                   **field_overrides(NewtonConfig, args.newton))
     seed = DEFAULT_SEEDS[args.split]
     results = []
     for case in cases:
