@@ -25,7 +25,6 @@ import dataclasses
 import json
 import time
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ import numpy as np
 from kneetune.experiment.clinic_bench import ClinicBenchConfig, NewtonOptions, default_cases, default_factory
 from kneetune.experiment.clinic_session import WalkingConditions, run_session
 from kneetune.experiment.config import ExperimentConfig
+from kneetune.experiment.pool import run_in_processes
 from kneetune.subjects.population import DEFAULT_SEEDS
 from kneetune.tuners import registry
 from kneetune.tuners.newton import NewtonConfig
@@ -62,7 +62,12 @@ def field_overrides(cls: type, items: Iterable[str]) -> dict[str, Any]:
     return out
 
 
-def _session(args: tuple[Any, str, NewtonConfig, WalkingConditions, int]) -> dict[str, Any]:
+def _no_setup() -> None:
+    """The workers need nothing before their first session."""
+
+
+def _session(index: int, args: tuple[Any, str, NewtonConfig, WalkingConditions, int]) -> dict[str, Any]:
+    del index
     case, row, settings, conditions, seed = args
     t0 = time.perf_counter()
     out = run_session(ExperimentConfig(tuner="newton", subject="adult-compass"), registry.get("newton"), case,
@@ -93,25 +98,27 @@ def main() -> None:
     seed = DEFAULT_SEEDS[args.split]
     variants = args.variant or ["base:"]
     results: dict[str, list[dict[str, Any]]] = {}
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        for spec in variants:
-            name, _, text = spec.partition(":")
-            settings = dataclasses.replace(base, **field_overrides(NewtonConfig, text.split(",")))
-            t0 = time.perf_counter()
-            tag = name.partition("@")[2]
-            walked = f"{row}@{tag}" if tag else row
-            rows = list(pool.map(_session, [(c, walked, settings, conditions, seed) for c in cases]))
-            results[name] = rows
-            ok = [r for r in rows if r["success"]]
-            first = results[next(iter(results))]
-            won = [r["person"] for r, f in zip(rows, first, strict=True) if r["success"] and not f["success"]]
-            lost = [r["person"] for r, f in zip(rows, first, strict=True) if f["success"] and not r["success"]]
-            print(f"{name:24s} success {len(ok):3d}/{len(rows)} no-fall {sum(r['falls'] == 0 for r in ok):3d} "
-                  f"cycles {np.mean([r['cycles'] for r in ok]) if ok else float('nan'):6.1f} "
-                  f"falls/p {np.mean([r['falls'] for r in rows]):5.2f} "
-                  f"resets/p {np.mean([r['resets'] for r in rows]):5.2f} "
-                  f"restarts/p {np.mean([r['restarts'] for r in rows]):5.2f} "
-                  f"wall {time.perf_counter() - t0:5.1f}s  +{len(won)} -{len(lost)}", flush=True)
+    for spec in variants:
+        name, _, text = spec.partition(":")
+        settings = dataclasses.replace(base, **field_overrides(NewtonConfig, text.split(",")))
+        t0 = time.perf_counter()
+        tag = name.partition("@")[2]
+        walked = f"{row}@{tag}" if tag else row
+        todo = {k: (c, walked, settings, conditions, seed) for k, c in enumerate(cases)}
+        # the project's pool: its workers die with this process, and Ctrl-C stops them
+        done = dict(run_in_processes(max(1, args.workers), _no_setup, (), _session, todo))
+        rows = [done[k] for k in sorted(done)]
+        results[name] = rows
+        ok = [r for r in rows if r["success"]]
+        first = results[next(iter(results))]
+        won = [r["person"] for r, f in zip(rows, first, strict=True) if r["success"] and not f["success"]]
+        lost = [r["person"] for r, f in zip(rows, first, strict=True) if f["success"] and not r["success"]]
+        print(f"{name:24s} success {len(ok):3d}/{len(rows)} no-fall {sum(r['falls'] == 0 for r in ok):3d} "
+              f"cycles {np.mean([r['cycles'] for r in ok]) if ok else float('nan'):6.1f} "
+              f"falls/p {np.mean([r['falls'] for r in rows]):5.2f} "
+              f"resets/p {np.mean([r['resets'] for r in rows]):5.2f} "
+              f"restarts/p {np.mean([r['restarts'] for r in rows]):5.2f} "
+              f"wall {time.perf_counter() - t0:5.1f}s  +{len(won)} -{len(lost)}", flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps({"split": args.split, "variants": variants,
                                               "conditions": args.conditions, "results": results}, indent=1))
